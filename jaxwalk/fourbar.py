@@ -1,0 +1,205 @@
+"""Crossed four-bar knee kinematics (paper sec. II-B, eqs. 4-9) and the knee map for both knees.
+
+Geometry, in the femur frame (coordinates equal world coordinates when theta_f = 0; x forward, y up):
+b3 = P2P3 is fixed to the femur at Pf (P3Pf = l_3f) at angle theta_bf to the femur; b1 = P1P4 is fixed
+to the tibia at Pt (P1Pt = l_1t) at angle theta_bt; the crossing links are b2 = P1P2 and b4 = P3P4.
+phi is the angle at P3 between b3 and b4 (eq. 3: the 4B kneecap angle); phi = 0 is full extension.
+
+A direction angle ``a`` means the unit vector ``e(a) = (sin a, -cos a)`` (the link convention of the
+walker). With that convention eq. (9) reads: direction(P3->P2) = theta_f + theta_bf,
+direction(P2->P4) = that + pi + psi, direction(P4->P1) = theta_f + theta_bf + psi + xi, and
+theta_t = direction(P4->P1) + theta_bt. This is the orientation for which the tibial link lies below
+the femoral link and b2, b4 cross (tests check both).
+
+**The atan2 branch cut.** Eq. (7), ``psi = atan2(b4 sin phi, b3 - b4 cos phi)``, has its second
+argument negative at phi = 0 whenever b3 < b4 (Table I), so phi = 0 sits exactly on atan2's cut and psi
+jumps by 2 pi there. The mechanism is smooth: :func:`psi` measures the same angle relative to its
+value at phi = 0, which is continuous and differentiable through phi = 0. At phi = 0 the diagonal
+P2P4 is stationary (d(P2P4)/dphi = 0), so d xi/d phi = 0 and
+``d theta_t / d phi = d psi / d phi = -b4 / (b4 - b3)`` exactly: the derivative is finite and non-zero.
+
+**Leg equivalence (DESIGN sec. 1).** The ICR (intersection of b2 and b4) at phi = 0 is placed where
+the pin knee of the JK leg is: the femur's knee point K_f = hip + L_f e(theta_f), and the tibia's
+virtual knee point K_t (a tibia-fixed point that coincides with K_f at phi = 0). Below K_t the tibia
+is the JK tibia, so at phi = 0 the two legs are identical. :func:`leg_lengths_4b` reports the paper's
+4B lengths (hip to Pf, Pt to ankle, Pt to tibia mass) implied by this placement.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxwalk.params import WalkerParams
+
+TWO_PI = 2.0 * math.pi
+PHI_RANGE_DEG = (-20.0, 120.0)  # knee working range checked by check_assembly [deg]
+
+
+def unit(a):
+    """Unit vector of direction angle ``a``: ``(sin a, -cos a)`` (shape (..., 2))."""
+    return jnp.stack([jnp.sin(a), -jnp.cos(a)], axis=-1)
+
+
+def rot(theta, v):
+    """Rotate the 2-vector(s) ``v`` counter-clockwise by ``theta`` [rad]."""
+    c, s = jnp.cos(theta), jnp.sin(theta)
+    return jnp.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
+
+
+def diagonal(phi, b3, b4):
+    """Length P2P4 [m], eq. (4). Stationary at phi = 0."""
+    return jnp.sqrt(b3**2 + b4**2 - 2.0 * b3 * b4 * jnp.cos(phi))
+
+
+def psi_paper(phi, b3, b4):
+    """Angle psi exactly as printed in eq. (7) (with atan2's branch cut at phi = 0 when b3 < b4)."""
+    return jnp.arctan2(b4 * jnp.sin(phi), b3 - b4 * jnp.cos(phi))
+
+
+def psi(phi, b3, b4):
+    """Angle psi of eq. (7) on the branch that is continuous through phi = 0 [rad].
+
+    The vector (b3 - b4 cos phi, b4 sin phi) is measured relative to its direction at phi = 0,
+    ``sign(b3 - b4) * (1, 0)``, so atan2's cut lies opposite to it (never reached for |phi| < pi).
+    """
+    s = jnp.sign(b3 - b4)
+    ref = jnp.where(s > 0, 0.0, math.pi)
+    return ref + jnp.arctan2(s * b4 * jnp.sin(phi), s * (b3 - b4 * jnp.cos(phi)))
+
+
+def xi(phi, b1, b2, b3, b4):
+    """Angle xi of eq. (8) at P4 in the triangle P1P2P4 [rad], 0 <= xi <= pi.
+
+    The acos argument is clipped to [-1, 1] so that traced code never returns NaN; the host-side
+    :func:`check_assembly` rejects geometries where the clip would bind.
+    """
+    d = diagonal(phi, b3, b4)
+    arg = (b1**2 + d**2 - b2**2) / (2.0 * b1 * d)
+    return jnp.arccos(jnp.clip(arg, -1.0 + 1e-15, 1.0 - 1e-15))
+
+
+def _raw_sum(phi, p: WalkerParams):
+    return p.theta_bf + psi(phi, p.b3, p.b4) + xi(phi, p.b1, p.b2, p.b3, p.b4) + p.theta_bt
+
+
+def derive_theta_bt(p: WalkerParams):
+    """theta_bt [rad] in [0, 2 pi) that makes the tibia parallel to the femur at phi = 0 (eq. 9)."""
+    s = p.theta_bf + psi(0.0, p.b3, p.b4) + xi(0.0, p.b1, p.b2, p.b3, p.b4)
+    return jnp.remainder(-s, TWO_PI)
+
+
+def theta_t_rel(phi, p: WalkerParams):
+    """Tibia angle relative to the femur, theta_t - theta_f [rad], eq. (9).
+
+    The multiple of 2 pi is fixed from phi = 0 (a piecewise-constant offset, so gradients are
+    untouched), giving a continuous function that is ~0 at phi = 0 and negative in flexion.
+    """
+    turns = jnp.round(_raw_sum(0.0, p) / TWO_PI)
+    return _raw_sum(phi, p) - TWO_PI * turns
+
+
+def points(phi, p: WalkerParams) -> dict:
+    """Joint points of the linkage in the femur frame, relative to Pf (theta_f = 0) [m].
+
+    Returns:
+        dict with keys P1, P2, P3, P4, Pf, Pt (each shape (..., 2)).
+    """
+    phi = jnp.asarray(phi)
+    u = unit(p.theta_bf + 0.0 * phi)  # direction P3 -> P2
+    pf = jnp.zeros_like(u)
+    p3 = pf - p.l_3f * u
+    p2 = p3 + p.b3 * u
+    ps = psi(phi, p.b3, p.b4)
+    p4 = p2 + diagonal(phi, p.b3, p.b4)[..., None] * unit(p.theta_bf + math.pi + ps)
+    dir41 = p.theta_bf + ps + xi(phi, p.b1, p.b2, p.b3, p.b4)
+    p1 = p4 + p.b1 * unit(dir41)
+    pt = p1 - p.l_1t * unit(dir41)
+    return dict(P1=p1, P2=p2, P3=p3, P4=p4, Pf=pf, Pt=pt)
+
+
+def _line_intersection(a0, a1, b0, b1):
+    da, db = a1 - a0, b1 - b0
+    den = da[..., 0] * db[..., 1] - da[..., 1] * db[..., 0]
+    r = b0 - a0
+    s = (r[..., 0] * db[..., 1] - r[..., 1] * db[..., 0]) / den
+    return a0 + s[..., None] * da
+
+
+def icr(phi, p: WalkerParams):
+    """Instantaneous centre of rotation of the tibia w.r.t. the femur: b2 x b4 (femur frame) [m]."""
+    pts = points(phi, p)
+    return _line_intersection(pts["P1"], pts["P2"], pts["P3"], pts["P4"])
+
+
+def knee_map(theta_f, theta_k, p: WalkerParams, knee: str):
+    """Tibia angle and knee offset for either knee, the single interface downstream code uses.
+
+    Args:
+        theta_f: femur angle [rad].
+        theta_k: kneecap angle [rad] (JK: theta_f - theta_t, eq. 2; 4B: phi, eq. 3).
+        p: parameters.
+        knee: static ``"pin"`` or ``"fourbar"``.
+    Returns:
+        (theta_t [rad], dk [m] shape (..., 2)): dk is the world vector from the femur's knee point
+        K_f = hip + L_f e(theta_f) to the tibia's knee point K_t (zero for the pin knee and at phi = 0).
+    """
+    if knee == "pin":
+        theta_t = theta_f - theta_k
+        return theta_t, jnp.zeros(jnp.shape(theta_t) + (2,))
+    if knee != "fourbar":
+        raise ValueError(f"knee must be 'pin' or 'fourbar', got {knee!r}")
+    rel = theta_t_rel(theta_k, p)
+    c0 = icr(0.0, p)
+    p1 = points(theta_k, p)["P1"]
+    p1_0 = points(0.0, p)["P1"]
+    local = (p1 - c0) + rot(rel, c0 - p1_0)
+    return theta_f + rel, rot(theta_f, local)
+
+
+def leg_lengths_4b(p: WalkerParams) -> dict:
+    """The paper's 4B leg lengths implied by placing the phi = 0 ICR at the JK knee [m].
+
+    Returns:
+        dict: L_f (hip to Pf along the femur), L_t (Pt to ankle along the tibia), l_ty (Pt to the
+        tibia mass along the tibia), and the lateral (forward) offsets of Pf and Pt from the leg axis.
+    """
+    c0 = icr(0.0, p)
+    pts = points(0.0, p)
+    # femur axis points along -y in the femur frame; "along" = distance downwards
+    pf_rel, pt_rel = pts["Pf"] - c0, pts["Pt"] - c0
+    return dict(
+        L_f=p.L_f - pf_rel[1],  # hip->Pf = L_f + (Pf - C0) . e with e = (0, -1)
+        L_t=p.L_t + pt_rel[1],  # Pt->ankle = L_t - (Pt - C0) . e
+        l_ty=p.l_ty + pt_rel[1],
+        Pf_forward_offset=pf_rel[0],
+        Pt_forward_offset=pt_rel[0],
+    )
+
+
+def check_assembly(p: WalkerParams, phi_range_deg=PHI_RANGE_DEG, n: int = 1401) -> None:
+    """Raise ``ValueError`` unless the four-bar assembles for every phi in ``phi_range_deg``.
+
+    The triangle P2P3P4 always closes (eq. 4) unless b3 = b4 (P2P4 vanishes at phi = 0); the
+    triangle P1P2P4 closes iff |b1 - b2| <= P2P4 <= b1 + b2. The message names the failing
+    inequality and the first angle at which it fails.
+    """
+    b1, b2, b3, b4 = (float(getattr(p, k)) for k in ("b1", "b2", "b3", "b4"))
+    if min(b1, b2, b3, b4) <= 0.0:
+        raise ValueError(f"four-bar links must be positive, got b1..b4 = {b1, b2, b3, b4}")
+    if abs(b3 - b4) < 1e-9 * max(b3, b4):
+        raise ValueError("four-bar cannot assemble at phi = 0: b3 = b4 makes P2P4 vanish (eq. 4)")
+    phis = np.deg2rad(np.linspace(*phi_range_deg, n))
+    d = np.sqrt(b3**2 + b4**2 - 2 * b3 * b4 * np.cos(phis))
+    for bad, what in (
+        (d > b1 + b2, "P2P4 > b1 + b2 (triangle P1P2P4 cannot close: links too short)"),
+        (d < abs(b1 - b2), "P2P4 < |b1 - b2| (triangle P1P2P4 cannot close: b1, b2 too unequal)"),
+    ):
+        if bad.any():
+            at = np.rad2deg(phis[np.argmax(bad)])
+            raise ValueError(
+                f"four-bar (b1..b4 = {b1:.5g}, {b2:.5g}, {b3:.5g}, {b4:.5g} m) cannot assemble at "
+                f"phi = {at:.1f} deg: {what}"
+            )
