@@ -111,13 +111,37 @@ def _check_polyline_convex(pts: np.ndarray) -> None:
         raise ValueError("foot point set turns by more than 180 deg: not the sole of a foot")
 
 
+def _vertex_normal_angles(pts: np.ndarray) -> np.ndarray:
+    """Outward normal angle at every point of a convex polyline (heel to toe) [rad].
+
+    An edge's normal bisects the arc between its end points; a point's normal is the average of its
+    two edges' normals, each weighted by the *other* edge's length, and the end points' normals are
+    extrapolated the same way. All three are exact for points on a circle, however spaced.
+    """
+    edges = np.diff(pts, axis=0)
+    lengths = np.hypot(*edges.T)
+    normals = np.column_stack([edges[:, 1], -edges[:, 0]])  # edge rotated clockwise = outward
+    psi_e = np.unwrap(np.arctan2(normals[:, 0], -normals[:, 1]))
+    psi_v = np.empty(len(pts))
+    psi_v[1:-1] = (lengths[1:] * psi_e[:-1] + lengths[:-1] * psi_e[1:]) / (lengths[:-1] + lengths[1:])
+    psi_v[0] = psi_e[0] - (psi_e[1] - psi_e[0]) * lengths[0] / (lengths[0] + lengths[1])
+    psi_v[-1] = psi_e[-1] + (psi_e[-1] - psi_e[-2]) * lengths[-1] / (lengths[-1] + lengths[-2])
+    return psi_v
+
+
 def foot_from_points(points, degree: int = N_FOOT_COEFFS - 1) -> dict:
     """Fit a smooth convex foot to a user's point set.
+
+    The support function is taken about the points' best-fit circle centre: a circle of that radius
+    plus a polynomial in psi, fitted to the support values at the points' own normal angles. The heel
+    end is the fitted curve's point with the first point's normal (it coincides with the first point
+    for points on a circle).
 
     Args:
         points: (N, 2) sole points heel to toe, in the tibia frame relative to the ankle [m]
             (x forward, y up; the tibia points along -y).
-        degree: degree of the polynomial correction of the support function (<= 4).
+        degree: degree of the polynomial correction of the support function (<= 4; at most N - 1
+            is used).
     Returns:
         dict of the ``foot_*`` fields of :class:`~jaxwalk.params.WalkerParams`.
     Raises:
@@ -130,26 +154,27 @@ def foot_from_points(points, degree: int = N_FOOT_COEFFS - 1) -> dict:
     # algebraic circle fit: x^2 + y^2 = 2 cx x + 2 cy y + k
     A = np.column_stack([2 * pts[:, 0], 2 * pts[:, 1], np.ones(len(pts))])
     cx, cy, k = np.linalg.lstsq(A, (pts**2).sum(1), rcond=None)[0]
+    centre = np.array([cx, cy])
     radius = float(np.sqrt(k + cx**2 + cy**2))
-    edges = np.diff(pts, axis=0)
-    normals = np.column_stack([edges[:, 1], -edges[:, 0]])  # edge rotated clockwise = outward
-    psis = np.arctan2(normals[:, 0], -normals[:, 1])
-    psi_heel, psi_toe = float(psis[0]), float(psis[-1])
-    s = np.linspace(psi_heel, psi_toe, 200)
-    e = np.column_stack([np.sin(s), -np.cos(s)])
-    h = ((pts - [cx, cy]) @ e.T).max(axis=0)  # support values of the point set about the centre
-    V = np.vander(s, degree + 1, increasing=True)
+    # Support values at the points' own normals (not the max over points on a grid of angles: that
+    # underestimates h by R (1 - cos(dpsi / 2)) between points).
+    psi_v = _vertex_normal_angles(pts)
+    e = np.column_stack([np.sin(psi_v), -np.cos(psi_v)])
+    h = ((pts - centre) * e).sum(axis=1)
+    V = np.vander(psi_v, min(degree, len(pts) - 1) + 1, increasing=True)
     c = np.linalg.lstsq(V, h - radius, rcond=None)[0]
     coeffs = np.zeros(N_FOOT_COEFFS)
-    coeffs[: degree + 1] = c
+    coeffs[: len(c)] = c
     fields = dict(
         foot_a=radius,
         foot_b=radius,
         foot_coeffs=coeffs,
-        foot_psi_heel=psi_heel,
-        foot_psi_toe=psi_toe,
-        foot_heel=pts[0].copy(),
+        foot_psi_heel=float(psi_v[0]),
+        foot_psi_toe=float(psi_v[-1]),
     )
+    # place the support-function origin at the fitted centre: heel = centre + p(psi_heel)
+    shape = SimpleNamespace(**{name: jnp.asarray(v, dtype=jnp.float64) for name, v in fields.items()})
+    fields["foot_heel"] = centre + np.asarray(boundary_point(shape.foot_psi_heel, shape))
     _check_convex_fields(fields)
     return fields
 
@@ -170,6 +195,6 @@ def check_convex(p) -> None:
     if not np.all(np.isfinite(rho)) or np.any(rho <= 0):
         i = int(np.argmax(~(rho > 0)))
         raise ValueError(
-            f"foot is not convex: radius of curvature h + h'' = {rho[i]:.3g} m <= 0 at psi = "
-            f"{float(s[i]):.3f} rad"
+            f"foot (foot_a, foot_b, foot_coeffs) is not convex: radius of curvature h + h'' = "
+            f"{rho[i]:.3g} m <= 0 at psi = {float(s[i]):.3f} rad"
         )
