@@ -95,9 +95,10 @@ def _run_knee(args: argparse.Namespace) -> int:
     print(
         "The zero of paper Fig. 4 at theta_k = 0 is an artifact of the formula, not of the mechanism: "
         "eq. (7)'s atan2 has its branch cut exactly at phi = 0, so theta_t computed with it jumps by "
-        "2 pi there, and a finite difference taken across phi = 0 returns about step / (2 pi) "
-        f"({', '.join(f'{v:.2g} for a {s:g} deg step' for s, v in fd_zero.items())}), which tends "
-        "to 0 as the grid is refined. The mechanism itself is smooth: autodiff of the continuous "
+        "2 pi there, and a central difference whose stencil spans the cut returns about h / pi for "
+        f"a grid step h [rad] ({', '.join(f'{v:.2g} for {s:g} deg' for s, v in fd_zero.items())}), "
+        "which tends to 0 as the grid is refined (the -1 deg row spans it too: atan2 puts phi = 0 on "
+        "the + side of the cut). The mechanism itself is smooth: autodiff of the continuous "
         f"branch gives {by_deg[0.0]['autodiff']:.6f} at theta_k = 0, equal to the closed form "
         f"(b4 - b3)/b4 = {by_deg[0.0]['closed_form']:.6f}, and the paper's own finite differences "
         f"agree with it wherever they do not straddle phi = 0 ({by_deg[1.0]['paper_fd']:.4f} at "

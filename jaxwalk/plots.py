@@ -39,6 +39,9 @@ MM = 1e3  # the knee is drawn in millimetres
 # The numbers behind Fig. 4
 # ---------------------------------------------------------------------------------------------
 
+# jitted once per grid size: eager vmap/grad would dispatch every primitive separately (~10x slower)
+_dtheta_t_rel_dphi = jax.jit(jax.vmap(jax.grad(fourbar.theta_t_rel), in_axes=(0, None)))
+
 
 def rate_autodiff(phi, p: WalkerParams):
     """|d theta_k / d theta_t| of the 4B knee at fixed femur, by autodiff [-], shape of ``phi``.
@@ -48,10 +51,6 @@ def rate_autodiff(phi, p: WalkerParams):
     """
     phi = jnp.asarray(phi, dtype=jnp.float64)
     return (1.0 / jnp.abs(_dtheta_t_rel_dphi(phi.ravel(), p))).reshape(phi.shape)
-
-
-# jitted once per grid size: eager vmap/grad would dispatch every primitive separately (~10x slower)
-_dtheta_t_rel_dphi = jax.jit(jax.vmap(jax.grad(fourbar.theta_t_rel), in_axes=(0, None)))
 
 
 def rate_closed_form_at_extension(p: WalkerParams):
