@@ -84,6 +84,8 @@ class WalkerParams:
     mu: jax.Array = _field("friction coefficient [-]")
     v_slip: jax.Array = _field("velocity scale of regularised Coulomb friction [m/s]")
     pen_width: jax.Array = _field("softplus width of the penetration gate [m]")
+    scuff_angle: jax.Array = _field("a foot has no ground contact while its knee is flexed beyond this [rad]")
+    scuff_width: jax.Array = _field("smoothing width of the scuffing gate [rad]")
     # --- environment and numerics ---
     slope: jax.Array = _field("ground slope [rad], paper sign: negative is downhill")
     g: jax.Array = _field("gravitational acceleration [m/s^2]")

@@ -61,9 +61,11 @@ CONTACT_DEFAULTS = dict(
     mu=1.0,  # the lab's rigid model never slips; a high mu keeps the stance foot stuck
     v_slip=1.0e-2,  # regularised Coulomb; slip per stance ~ v_slip * stance time at most
     pen_width=1.0e-5,  # softplus width of the penetration gate (10 um)
+    scuff_angle=0.05,  # swing-foot scuffing ignored while the knee is flexed > ~3 deg
+    scuff_width=0.01,
 )
 KNEE_SMOOTHING_DEFAULTS = dict(knee_width=1.0e-4, knee_torque_width=1.0e-2)
-DT_DEFAULT = 5.0e-4
+DT_DEFAULT = 1.0e-4  # the largest step with no Newton failure at heel strike (benchmarks/README.md)
 
 
 def arc_foot(radius: float, half_angle: float) -> dict:

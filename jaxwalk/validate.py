@@ -14,9 +14,9 @@ from jaxwalk.params import N_FOOT_COEFFS, WalkerConfig, WalkerParams
 
 _POSITIVE = (
     "M m_f I_f L_f m_t I_t L_t l_ty b1 b2 b3 b4 k_knee knee_width knee_torque_width "
-    "foot_a foot_b k_ground mu v_slip pen_width g dt"
+    "foot_a foot_b k_ground mu v_slip pen_width scuff_width g dt"
 ).split()
-_NONNEGATIVE = "c_knee c_ground l_f l_1t l_3f".split()
+_NONNEGATIVE = "c_knee c_ground l_f l_1t l_3f scuff_angle".split()
 MAX_SLOPE = math.radians(30.0)
 
 

@@ -1,0 +1,113 @@
+"""Two-stage Radau IIA (order 3, L-stable) for second-order systems qdd = a(q, qd).
+
+Written in the two stage accelerations A = (A_1, A_2) (2n Newton unknowns, not 4n): with the Radau
+matrix R and nodes c,
+
+    V_i = v0 + h sum_j R_ij A_j,   Q_i = q0 + c_i h v0 + h^2 sum_j (R R)_ij A_j,   A_i = a(Q_i, V_i).
+
+The method is stiffly accurate, so the step ends at the last stage: (q1, v1) = (Q_2, V_2).
+
+Newton: a fixed budget of simplified-Newton iterations with the Jacobian of ``a`` at the step's start
+(``jax.jacfwd``), the Newton matrix ``I - h^2 (R R) (x) K_q - h R (x) K_v`` LU-factored once and
+optionally reused over several steps. The size of the last Newton update is returned as the
+convergence measure (no extra residual evaluation), and callers flag it.
+
+Gradients: the stage solve is wrapped in ``jax.lax.custom_root``, so derivatives with respect to
+anything the vector field closes over (parameters, the state) come from the implicit function theorem
+at the converged stages, not from unrolling Newton. Rejected alternatives: unrolled Newton (gradients
+depend on the iteration count and cost memory per iteration); diffrax's Kvaerno5 (about 2x slower at
+the accuracy walking needs, see benchmarks/README.md).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.linalg import lu_factor, lu_solve
+
+RADAU_R = np.array([[5.0 / 12.0, -1.0 / 12.0], [3.0 / 4.0, 1.0 / 4.0]])
+RADAU_C = np.array([1.0 / 3.0, 1.0])
+RADAU_B = np.array([3.0 / 4.0, 1.0 / 4.0])
+RADAU_RR = RADAU_R @ RADAU_R
+ORDER = 3
+
+
+def exact_jacobian(acc_fn):
+    """``jac_fn`` for :func:`newton_lu`: (da/dq, da/dv) of ``acc_fn`` by ``jax.jacfwd``."""
+
+    def jac_fn(q, v):
+        n = q.shape[0]
+        k = jax.jacfwd(lambda y: acc_fn(y[:n], y[n:]))(jnp.concatenate([q, v]))
+        return k[:, :n], k[:, n:]
+
+    return jac_fn
+
+
+def newton_lu(jac_fn, q, v, h):
+    """LU factors of the simplified Newton matrix at (q, v) for step h (shape (2n, 2n)).
+
+    Args:
+        jac_fn: ``(q, v) -> (K_q, K_v)``, the (possibly approximate) Jacobians of the acceleration.
+            An approximation only slows Newton's convergence, never changes the converged step.
+    """
+    kq, kv = jac_fn(q, v)
+    n = q.shape[0]
+    mat = jnp.eye(2 * n) - h**2 * jnp.kron(RADAU_RR, kq) - h * jnp.kron(RADAU_R, kv)
+    return lu_factor(mat)
+
+
+def stage_states(q0, v0, h, a):
+    """Stage positions and velocities (2, n) from stage accelerations a (2, n)."""
+    qs = q0 + (RADAU_C * h)[:, None] * v0 + h**2 * (RADAU_RR @ a)
+    vs = v0 + h * (RADAU_R @ a)
+    return qs, vs
+
+
+def _tangent_solve(g, y):
+    # g is the residual linearised at the converged stages (only used under differentiation)
+    mat = jax.jacfwd(lambda x: g(x.reshape(y.shape)).ravel())(y.ravel())
+    return jnp.linalg.solve(mat, y.ravel()).reshape(y.shape)
+
+
+def radau_step(acc_fn, q0, v0, h, a_guess, lu, iters: int):
+    """One Radau IIA step.
+
+    Args:
+        acc_fn: ``a(q, v) -> qdd`` (pure, jittable).
+        q0, v0: state at the step's start, shape (n,).
+        h: step size [s].
+        a_guess: initial guess for the stage accelerations, shape (2, n).
+        lu: :func:`newton_lu` factors (for this h), or a ``jac_fn`` (see :func:`newton_lu`) to
+            rebuild and factor the Newton matrix at every iterate (at the last stage's state): more
+            robust through contact switching, at the cost of one Jacobian per iteration.
+        iters: Newton iterations (static).
+    Returns:
+        (q1, v1, stage accelerations (2, n), stage positions (2, n), stage velocities (2, n),
+        newton_err: relative size of the last Newton update).
+    """
+    n = q0.shape[0]
+
+    def residual(a):
+        qs, vs = stage_states(q0, v0, h, a)
+        return a - jax.vmap(acc_fn)(qs, vs)
+
+    def solve(f, a_init):
+        def body(_, carry):
+            a, _ = carry
+            r = f(a).reshape(2 * n)
+            if callable(lu):
+                qs, vs = stage_states(q0, v0, h, a)
+                fac = newton_lu(lu, qs[-1], vs[-1], h)
+            else:
+                fac = lu
+            da = lu_solve(fac, r).reshape(2, n)
+            return a - da, da
+
+        a, da = jax.lax.fori_loop(0, iters, body, (a_init, jnp.zeros_like(a_init)))
+        err = jnp.max(jnp.abs(da)) / (1.0 + jnp.max(jnp.abs(a)))
+        return a, err
+
+    a, err = jax.lax.custom_root(residual, a_guess, solve, _tangent_solve, has_aux=True)
+    qs, vs = stage_states(q0, v0, h, a)
+    return qs[-1], vs[-1], a, qs, vs, err
