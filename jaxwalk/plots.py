@@ -15,6 +15,7 @@ The rate ``|d theta_k / d theta_t|`` of Fig. 4 is computed two ways:
 from __future__ import annotations
 
 import math
+from functools import partial
 from pathlib import Path
 
 import jax
@@ -23,7 +24,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from jaxwalk import fourbar
+from jaxwalk import feet, fourbar, kinematics
 from jaxwalk.params import WalkerParams
 
 FIG_DPI = 110  # small PNGs (a few tens of kB) that still read well on screen
@@ -283,3 +284,278 @@ def fig4_dthetak_dthetat(p: WalkerParams) -> Figure:
     plot_dthetak_dthetat(p, fig.add_subplot())
     fig.suptitle("Rate of the kneecap angle w.r.t. the tibia angle (femur fixed)", fontsize=10)
     return fig
+
+
+# ---------------------------------------------------------------------------------------------
+# Walking figures (paper Figs. 5 and 6) and the walk animation
+# ---------------------------------------------------------------------------------------------
+
+KNEE_COLOURS = {"pin": "tab:blue", "fourbar": "tab:red"}
+KNEE_LABELS = {"pin": "JK (pin knee)", "fourbar": "4B (four-bar knee)"}
+FIG6_LAST_STEPS = 4  # steps shown by Fig. 6
+GIF_FPS = 20
+GIF_FIGSIZE = (4.0, 3.0)  # [in]
+GIF_DPI = 60
+GIF_VIEW_HALF_WIDTH = 0.6  # half width of the camera window that follows the hip [m]
+GRF_ARROW_M_PER_N = 0.004  # drawn GRF arrow length per newton (60 N -> 0.24 m)
+GRF_DRAW_THRESHOLD = 0.3  # draw a foot's GRF above this normal force [N] (= events.CONTACT_THRESHOLD)
+
+
+@partial(jax.jit, static_argnames="knee")
+def tibia_angles(q, qd, p: WalkerParams, knee: str):
+    """Tibia angle theta_t and its rate of both legs, by forward-mode autodiff of the knee map.
+
+    Args:
+        q, qd: (n, 6) coordinates and velocities.
+        p: parameters.
+        knee: ``"pin"`` (theta_t = theta_f - theta_k) or ``"fourbar"`` (theta_f + theta_t_rel(theta_k)).
+    Returns:
+        (theta_t, theta_t_dot), each (n, 2) [rad], [rad/s].
+    """
+
+    def theta_t(x):
+        return jnp.stack([fourbar.knee_map(x[2], x[3], p, knee)[0], fourbar.knee_map(x[4], x[5], p, knee)[0]])
+
+    def one(qi, vi):
+        return jax.jvp(theta_t, (qi,), (vi,))
+
+    return jax.vmap(one)(q, qd)
+
+
+def _leg1_angles(traj, p: WalkerParams, knee: str) -> dict:
+    q, qd = np.asarray(traj["q"]), np.asarray(traj["qd"])
+    theta_t, theta_t_dot = (np.asarray(a)[:, 0] for a in tibia_angles(q, qd, p, knee))
+    return dict(
+        t=np.asarray(traj["t"]),
+        theta_f=q[:, 2],
+        theta_f_dot=qd[:, 2],
+        theta_t=theta_t,
+        theta_t_dot=theta_t_dot,
+        flexion=q[:, 2] - theta_t,
+        flexion_dot=qd[:, 2] - theta_t_dot,
+    )
+
+
+def fig5_phase(runs: dict) -> Figure:
+    """Paper Fig. 5: phase portraits of leg 1, theta_f vs its rate and theta_t vs its rate.
+
+    Args:
+        runs: ``{knee: (traj, params)}`` with ``traj`` a mapping of trajectory arrays (t, q, qd) cut at
+            the end of the last good sample; every knee in it is overlaid.
+    Returns:
+        the Figure.
+    """
+    fig = new_figure((8.0, 3.8))
+    ax_f, ax_t = fig.subplots(1, 2)
+    for knee, (traj, p) in runs.items():
+        a = _leg1_angles(traj, p, knee)
+        style = dict(color=KNEE_COLOURS[knee], lw=0.9, label=KNEE_LABELS[knee])
+        ax_f.plot(np.rad2deg(a["theta_f"]), np.rad2deg(a["theta_f_dot"]), **style)
+        ax_t.plot(np.rad2deg(a["theta_t"]), np.rad2deg(a["theta_t_dot"]), **style)
+        for ax, k in ((ax_f, "theta_f"), (ax_t, "theta_t")):
+            ax.plot(np.rad2deg(a[k][0]), np.rad2deg(a[k + "_dot"][0]), "o", ms=4, color=KNEE_COLOURS[knee])
+    for ax, name in ((ax_f, "theta_1f (femur)"), (ax_t, "theta_1t (tibia)")):
+        ax.set_xlabel(f"{name} [deg]")
+        ax.set_ylabel(f"d {name.split()[0]} / dt [deg/s]")
+        ax.grid(alpha=0.3)
+        ax.axhline(0.0, color="0.5", lw=0.5)
+    ax_f.set_title("(a) femur", fontsize=10)
+    ax_t.set_title("(b) tibia", fontsize=10)
+    ax_f.legend(fontsize=7, loc="best")
+    fig.suptitle("Phase portraits of leg 1 over all steps (dot: t = 0)", fontsize=10)
+    return fig
+
+
+def fig6_knee(runs: dict, strikes: dict, n_last: int = FIG6_LAST_STEPS) -> Figure:
+    """Paper Fig. 6: knee flexion theta_f - theta_t of leg 1 and its rate over the last steps.
+
+    Top row: the last ``n_last`` steps (time from the first heel strike shown). Bottom row: zoom on
+    the last complete stance phase of leg 1 (its heel strike to the other foot's), where the kneecap
+    holds the knee locked (pin) or lets the four-bar flex slightly.
+
+    Args:
+        runs: ``{knee: (traj, params)}`` as for :func:`fig5_phase`.
+        strikes: ``{knee: (times [s], foot index)}`` from :func:`jaxwalk.events.heel_strikes`.
+        n_last: number of steps shown in the top row.
+    Returns:
+        the Figure.
+    """
+    fig = new_figure((8.0, 6.0))
+    (ax_k, ax_r), (zx_k, zx_r) = fig.subplots(2, 2)
+    for knee, (traj, p) in runs.items():
+        a = _leg1_angles(traj, p, knee)
+        t = a["t"]
+        times, foot = (np.asarray(x) for x in strikes.get(knee, ((), ())))
+        starts = np.concatenate([[t[0]], times])
+        t0 = starts[max(0, len(starts) - 1 - n_last)]
+        sel = t >= t0
+        style = dict(color=KNEE_COLOURS[knee], lw=1.0, label=KNEE_LABELS[knee])
+        ax_k.plot(t[sel] - t0, np.rad2deg(a["flexion"][sel]), **style)
+        ax_r.plot(t[sel] - t0, np.rad2deg(a["flexion_dot"][sel]), **style)
+        for ts in times[times >= t0]:
+            ax_k.axvline(ts - t0, color=KNEE_COLOURS[knee], lw=0.5, ls=":")
+        # the last complete stance of leg 1: from t = 0 (leg 1 starts in stance) or a foot-0 strike
+        # to the next strike
+        stance_starts = np.concatenate([[t[0]], times[foot == 0]])
+        stance = None
+        for s0 in stance_starts[::-1]:
+            later = times[times > s0 + 1e-9]
+            if len(later):
+                stance = (s0, later[0])
+                break
+        if stance is not None:
+            pad = 0.05 * (stance[1] - stance[0])
+            z = (t >= stance[0] - pad) & (t <= stance[1] + pad)
+            zx_k.plot(t[z] - stance[0], np.rad2deg(a["flexion"][z]), **style)
+            zx_r.plot(t[z] - stance[0], np.rad2deg(a["flexion_dot"][z]), **style)
+            for ax in (zx_k, zx_r):
+                ax.axvline(stance[1] - stance[0], color=KNEE_COLOURS[knee], lw=0.5, ls=":")
+    ax_k.set_title(f"(a) knee flexion, last {n_last} steps (dotted: heel strikes)", fontsize=9)
+    ax_r.set_title("(b) knee flexion rate", fontsize=9)
+    zx_k.set_title("(c) zoom: one stance phase of leg 1", fontsize=9)
+    zx_r.set_title("(d) zoom: its rate", fontsize=9)
+    for ax in (ax_k, zx_k):
+        ax.set_ylabel("theta_1f - theta_1t [deg]")
+    for ax in (ax_r, zx_r):
+        ax.set_ylabel("d/dt (theta_1f - theta_1t) [deg/s]")
+    for ax in (ax_k, ax_r):
+        ax.set_xlabel("t - t(first strike shown) [s]")
+    for ax in (zx_k, zx_r):
+        ax.set_xlabel("t - t(stance heel strike) [s]")
+    for ax in (ax_k, ax_r, zx_k, zx_r):
+        ax.grid(alpha=0.3)
+    ax_k.legend(fontsize=7, loc="best")
+    fig.suptitle("Knee motion of leg 1 (paper Fig. 6)", fontsize=10)
+    return fig
+
+
+@partial(jax.jit, static_argnames="knee")
+def walker_drawing(q, p: WalkerParams, knee: str) -> dict:
+    """World coordinates (slope frame) of everything the animation draws, for (n, 6) samples ``q``.
+
+    Returns:
+        dict of arrays with a leading (n, 2) axis (sample, leg) unless said otherwise: ``hip`` (n, 2),
+        ``knee_f``, ``knee_t``, ``ankle`` (..., 2), ``foot`` (n, 2, m, 2) outlines, and for the
+        four-bar ``links`` (n, 2, 4, 2, 2): the links b1..b4 as (start, end) points, placed with the
+        ICR at phi = 0 on the femur's knee point K_f (world = K_f + rot(theta_f, P - ICR(0))).
+    """
+    outline_local = feet.outline(p)
+    c0 = fourbar.icr(0.0, p)
+
+    def leg(pose):
+        foot = pose.ankle + fourbar.rot(pose.theta_t, outline_local)
+        out = dict(knee_f=pose.knee_f, knee_t=pose.knee_t, ankle=pose.ankle, foot=foot)
+        if knee == "fourbar":
+            pts = fourbar.points(pose.theta_k, p)
+            world = {k: pose.knee_f + fourbar.rot(pose.theta_f, v - c0) for k, v in pts.items()}
+            out["links"] = jnp.stack(
+                [jnp.stack([world[a], world[b]]) for (a, b), _, _ in _LINK_STYLE.values()]
+            )
+        return out
+
+    def one(qi):
+        l1, l2 = kinematics.legs(qi, p, knee)
+        d1, d2 = leg(l1), leg(l2)
+        res = jax.tree_util.tree_map(lambda a, b: jnp.stack([a, b]), d1, d2)
+        res["hip"] = l1.hip
+        return res
+
+    return jax.vmap(one)(q)
+
+
+def walk_animation(
+    traj, p: WalkerParams, knee: str, path, fps: int = GIF_FPS, figsize=GIF_FIGSIZE, dpi: int = GIF_DPI
+) -> Path:
+    """Write an animated GIF of a walk (slope frame: the ground drawn horizontal), real time.
+
+    Frames are the samples nearest to multiples of 1 / fps. Drawn: the ground line with ticks every
+    10 cm, femur and tibia of both legs (leg 1 dark, leg 2 light; pin: hip-knee-ankle; four-bar: femur
+    hip -> K_f, the links b1..b4, tibia K_t -> ankle), the feet, the hip mass and the ground force
+    (F_t, F_n) of each loaded foot as an arrow at its contact point (``GRF_ARROW_M_PER_N``).
+
+    Args:
+        traj: mapping of trajectory arrays (t, q, grf, contact_pos).
+        p: parameters.
+        knee: ``"pin"`` or ``"fourbar"``.
+        path: output ``.gif`` path (written by ``PillowWriter``; the caller handles atomic renames).
+        fps: frames per second; figsize [in], dpi: the frame size.
+    Returns:
+        ``path``.
+    """
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    t = np.asarray(traj["t"])
+    n_frames = max(1, int(np.floor((t[-1] - t[0]) * fps)) + 1)
+    idx = np.unique(np.searchsorted(t, t[0] + np.arange(n_frames) / fps).clip(0, len(t) - 1))
+    q = np.asarray(traj["q"])[idx]
+    grf = np.asarray(traj["grf"])[idx]
+    cpos = np.asarray(traj["contact_pos"])[idx]
+    d = jax.tree_util.tree_map(np.asarray, walker_drawing(q, p, knee))
+
+    fig = new_figure(figsize)
+    fig.set_layout_engine(None)
+    ax = fig.add_axes((0.02, 0.02, 0.96, 0.86))
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    leg_h = float(p.L_f + p.L_t)
+    ax.set_ylim(-0.12, 1.25 * leg_h)
+    x_lo, x_hi = float(np.min(d["hip"][:, 0])) - 1.5, float(np.max(d["hip"][:, 0])) + 1.5
+    ax.plot([x_lo, x_hi], [0.0, 0.0], color="0.3", lw=1.2)
+    ticks = np.arange(np.floor(x_lo * 10) / 10, x_hi, 0.1)
+    ax.plot(np.repeat(ticks, 3), np.tile([0.0, -0.025, np.nan], len(ticks)), color="0.5", lw=0.6)
+    slope_deg = math.degrees(float(p.slope))
+    ax.set_title(
+        f"{KNEE_LABELS[knee]}, slope {slope_deg:g} deg\n(slope frame: ground drawn level)", fontsize=7
+    )
+    colours = ("0.15", "0.6")  # leg 1, leg 2
+    artists = []
+
+    def line(**kw):
+        (ln,) = ax.plot([], [], solid_capstyle="round", **kw)
+        artists.append(ln)
+        return ln
+
+    femur = [line(color=c, lw=3.0) for c in colours]
+    tibia = [line(color=c, lw=2.2) for c in colours]
+    foot = [line(color=c, lw=1.2) for c in colours]
+    links = [[line(color=_LINK_STYLE[k][1], lw=1.0) for k in _LINK_STYLE] for _ in range(2)]
+    (hip,) = ax.plot([], [], "o", color="k", ms=5, zorder=5)
+    arrows = []
+    time_text = ax.text(0.02, 0.95, "", transform=ax.transAxes, fontsize=7, va="top")
+
+    def draw(i):
+        for a in arrows:
+            a.remove()
+        arrows.clear()
+        for j in range(2):
+            femur[j].set_data(*np.array([d["hip"][i], d["knee_f"][i, j]]).T)
+            tibia[j].set_data(*np.array([d["knee_t"][i, j], d["ankle"][i, j]]).T)
+            foot[j].set_data(*d["foot"][i, j].T)
+            if knee == "fourbar":
+                for k, ln in enumerate(links[j]):
+                    ln.set_data(*d["links"][i, j, k].T)
+            ft, fn = grf[i, j]
+            if fn > GRF_DRAW_THRESHOLD:
+                arrows.append(
+                    ax.arrow(
+                        *cpos[i, j],
+                        GRF_ARROW_M_PER_N * ft,
+                        GRF_ARROW_M_PER_N * fn,
+                        width=0.006,
+                        head_width=0.03,
+                        head_length=0.03,
+                        length_includes_head=True,
+                        color="tab:green",
+                        zorder=6,
+                    )
+                )
+        hip.set_data([d["hip"][i, 0]], [d["hip"][i, 1]])
+        xc = d["hip"][i, 0]
+        ax.set_xlim(xc - GIF_VIEW_HALF_WIDTH, xc + GIF_VIEW_HALF_WIDTH)
+        time_text.set_text(f"t = {t[idx[i]]:.2f} s")
+        return [*artists, hip, time_text, *arrows]
+
+    anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
+    path = Path(path)
+    anim.save(path, writer=PillowWriter(fps=fps), dpi=dpi)
+    return path
