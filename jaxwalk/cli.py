@@ -264,10 +264,10 @@ def _git_revision() -> str | None:
     return run.stdout.strip() or None if run.returncode == 0 else None
 
 
-def _progress(label: str, t_done: float, t_final: float, eta_s: float | None, stream) -> None:
+def _progress(label: str, t_done: float, t_final: float, eta_s: float | None, stream, note: str = "") -> None:
     frac = min(1.0, t_done / t_final)
     eta = "ETA ?" if eta_s is None else f"ETA {eta_s:.0f} s"
-    line = f"[{label}] {t_done:.1f}/{t_final:.1f} s  {100 * frac:3.0f}%  {eta}"
+    line = f"[{label}] {t_done:.1f}/{t_final:.1f} s  {100 * frac:3.0f}%  {note or eta}"
     if stream.isatty():
         print(f"\r{line}   ", end="", file=stream, flush=True)
     else:
@@ -301,13 +301,13 @@ def simulate_chunked(params, state0, config, t_final: float, label: str, stream=
         times.append(time.perf_counter() - start)
         parts.append(part if k == 0 else {n: v[1:] for n, v in part.items()})
         state = traj.final
-        # the first chunk includes the compilation: estimate from the later ones once there are any
-        per_chunk = float(np.mean(times[1:])) if len(times) > 1 else times[0]
         fell = bool(int(part["status"][-1]) & FATAL)
         done = float(part["t"][-1] - parts[0]["t"][0])
-        _progress(
-            label, t_final if fell else done, t_final, 0.0 if fell else per_chunk * (n_chunks - k - 1), stream
-        )
+        # the first chunk includes the compilation: no estimate until a later chunk has been timed
+        left = n_chunks - k - 1
+        eta = 0.0 if left == 0 else float(np.mean(times[1:])) * left if len(times) > 1 else None
+        note = f"ETA ? (first chunk incl. compilation: {times[0]:.0f} s)" if eta is None else ""
+        _progress(label, done, t_final, eta, stream, "stopped: the walker fell" if fell else note)
         if fell:
             break
     if stream.isatty():
