@@ -20,9 +20,10 @@ knee has extended; Garcia et al. 1998 and McGeer ignore scuffing the same way): 
 force is multiplied by ``sigmoid((scuff_angle - theta_k) / scuff_width)``, i.e. it is off while that
 leg's knee is flexed by more than ``scuff_angle``. The stance leg's knee rests in the kneecap
 (theta_k <= 0), so stance and heel strike are untouched. Without it the default 4B walker's swing foot
-(clearance about 1 mm in the rigid gait) grazes the ground at the second step and trips. F_n >= 0 always and vanishes
-with the penetration; the friction is regularised Coulomb. The softplus arguments are floored before
-the fractional power (a ``safe power``) so that no derivative is NaN when softplus underflows to 0.
+(clearance about 1 mm in the rigid gait) grazes the ground at the second step and trips.
+
+F_n >= 0 always and vanishes with the penetration; the friction is regularised Coulomb. The softplus
+arguments are floored before the fractional power (a ``safe power``) so that no derivative is NaN when softplus underflows to 0.
 """
 
 from __future__ import annotations
@@ -42,11 +43,15 @@ def _softpos(x, w):
 
 
 def kneecap_torque(theta_k, theta_k_dot, p: WalkerParams):
-    """Kneecap torque on theta_k [N m] (>= 0) and its elastic part k * pen [N m]."""
+    """Kneecap torque on theta_k [N m] (>= 0) and its conservative part -d(kneecap_energy)/d theta_k.
+
+    The conservative part is exactly the derivative of :func:`kneecap_energy`, so that the energy
+    bookkeeping (dissipated power = -(tau - elastic) * theta_k_dot) balances to integration error.
+    """
     pen = _softpos(-theta_k, p.knee_width)
-    gate = jax.nn.sigmoid(-theta_k / p.knee_width)
-    elastic = p.k_knee * pen
-    tau = gate * _softpos(elastic - p.c_knee * gate * theta_k_dot, p.knee_torque_width)
+    gate = jax.nn.sigmoid(-theta_k / p.knee_width)  # = -d pen / d theta_k
+    elastic = p.k_knee * pen * gate
+    tau = gate * _softpos(p.k_knee * pen - p.c_knee * gate * theta_k_dot, p.knee_torque_width)
     return tau, elastic
 
 
@@ -64,17 +69,18 @@ def ground_force(y, v, p: WalkerParams):
     """Ground force on a foot point at height ``y`` moving at ``v = (v_t, v_n)`` [N], and F_elastic.
 
     Returns:
-        (force (2,) = (F_t, F_n), elastic normal part k s^1.5 [N]).
+        (force (2,) = (F_t, F_n), conservative normal part -d(ground_energy)/dy [N]).
     """
     s = ground_penetration(y, p)
-    elastic = p.k_ground * s**1.5
-    f_n = elastic * _softpos(1.0 - p.c_ground * v[1], HC_SMOOTH)
+    spring = p.k_ground * s**1.5
+    f_n = spring * _softpos(1.0 - p.c_ground * v[1], HC_SMOOTH)
+    elastic = spring * jax.nn.sigmoid(-y / p.pen_width)  # = -d ground_energy / dy
     f_t = -p.mu * f_n * jnp.tanh(v[0] / p.v_slip)
     return jnp.stack([f_t, f_n]), elastic
 
 
 def ground_energy(y, p: WalkerParams):
-    """Elastic energy of the ground spring, (2/5) k s^2.5 [J] (exact for s = max(-y, 0))."""
+    """Elastic energy of the ground spring, (2/5) k s^2.5 [J]."""
     return 0.4 * p.k_ground * ground_penetration(y, p) ** 2.5
 
 

@@ -1,0 +1,97 @@
+"""Equations of motion: structure, an independent Euler-Lagrange check, energy conservation, passivity."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxwalk import dynamics
+from jaxwalk.params import WalkerConfig
+from jaxwalk.presets import default_params
+from jaxwalk.simulate import make_state, simulate_steps
+
+KNEES = ["pin", "fourbar"]
+EL_TOL = 1e-9  # Euler-Lagrange residual [N or N m]: both sides are exact autodiff, float64 round-off
+# energy drift without contact/kneecap: Radau IIA (order 3) loses energy ~ h^3; at h = 2.5e-4 over 1 s
+# the relative drift must be below 1e-8 (issue requirement), and halving h must cut it by ~8x
+ENERGY_RTOL = 1e-8
+PASSIVITY_TOL = 1e-7  # [J] largest allowed rise of T + V + kneecap elastic energy between samples
+# T + V + elastic + dissipated is constant up to the 2-point Radau quadrature of the dissipated power:
+# at 6 rad/s the kneecap's engagement width (1e-4 rad) is crossed in less than one step (1e-4 s), so
+# that quadrature is only first order across a strike (measured: 0.2 % of the dissipated energy)
+BALANCE_RTOL = 1e-2
+
+
+def _airborne_state(knee):
+    # legs swinging, high above the ground so that no foot touches it during 1 s of fall
+    q = jnp.array([0.0, 8.0, 0.3, 0.2, -0.2, 0.5])
+    qd = jnp.array([0.5, 0.0, -2.0, 3.0, 1.5, -2.0])
+    return q, qd
+
+
+@pytest.mark.parametrize("knee", KNEES)
+def test_mass_matrix_symmetric_positive_definite_and_kinetic_energy(knee):
+    p = default_params()
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        q = jnp.asarray(rng.uniform(-0.5, 0.5, 6))
+        qd = jnp.asarray(rng.normal(size=6))
+        M, _, _ = dynamics.mass_matrix_terms(q, qd, p, knee)
+        np.testing.assert_allclose(M, M.T, atol=1e-14)
+        assert np.linalg.eigvalsh(np.asarray(M)).min() > 0
+        np.testing.assert_allclose(0.5 * qd @ M @ qd, dynamics.kinetic_energy(q, qd, p, knee), rtol=1e-12)
+
+
+@pytest.mark.parametrize("knee", KNEES)
+def test_equations_of_motion_satisfy_euler_lagrange(knee):
+    """qdd from M, b, Q_g solves d/dt dT/dqd - dT/dq + dV/dq = 0 computed independently from T and V."""
+    p = default_params()
+    q, qd = _airborne_state(knee)
+    M, b, Qg = dynamics.mass_matrix_terms(q, qd, p, knee)
+    qdd = jnp.linalg.solve(M, Qg - b)
+    T = lambda x, v: dynamics.kinetic_energy(x, v, p, knee)  # noqa: E731
+    V = lambda x: dynamics.potential_energy(x, p, knee)  # noqa: E731
+    h_vv = jax.hessian(T, argnums=1)(q, qd)
+    h_vq = jax.jacfwd(jax.grad(T, argnums=1), argnums=0)(q, qd)
+    el = h_vv @ qdd + h_vq @ qd - jax.grad(T, argnums=0)(q, qd) + jax.grad(V)(q)
+    assert np.max(np.abs(el)) < EL_TOL
+
+
+def _free_run(knee, dt, n_steps):
+    p = default_params().replace(dt=dt, c_knee=0.0)
+    cfg = WalkerConfig(knee=knee, contact=False, kneecap=False, newton_iters=6, substeps=1)
+    return simulate_steps(p, make_state(*_airborne_state(knee)), cfg, 1, n_steps)
+
+
+def test_energy_drift_falls_at_the_integrator_order():
+    """Pin walker in free flight, 0.5 s: halving h cuts the energy drift by ~2^3."""
+    drifts = []
+    for dt, n in ((1e-3, 500), (5e-4, 1000)):
+        e = np.asarray(_free_run("pin", dt, n).kinetic + _free_run("pin", dt, n).potential)
+        drifts.append(abs(e[-1] - e[0]) / abs(e[0]))
+    ratio = drifts[0] / drifts[1]
+    assert 4.0 < ratio < 16.0, drifts
+
+
+@pytest.mark.parametrize("knee", KNEES)
+def test_energy_conserved_without_contact_and_damping(knee):
+    """Relative energy drift over 1 s at h = 2.5e-4 below 1e-8 (contact, kneecap, damping off)."""
+    tr = _free_run(knee, 2.5e-4, 4000)
+    e = np.asarray(tr.kinetic + tr.potential)
+    assert abs(e[-1] - e[0]) / abs(e[0]) < ENERGY_RTOL
+
+
+@pytest.mark.parametrize("knee", KNEES)
+def test_passive_with_kneecap_damping_and_no_contact(knee):
+    """Kneecap on (damped), no ground: stored + mechanical energy never rises; the balance holds."""
+    p = default_params().replace(dt=1e-4)
+    cfg = WalkerConfig(knee=knee, contact=False, kneecap=True)
+    q = jnp.array([0.0, 8.0, 0.3, 0.05, -0.2, 0.1])
+    qd = jnp.array([0.0, 0.0, -2.0, -6.0, 1.5, -4.0])  # both knees driven into their kneecaps
+    tr = simulate_steps(p, make_state(q, qd), cfg, 100, 30)
+    assert np.asarray(tr.q)[:, [3, 5]].min() < -1e-4  # the kneecaps did engage
+    stored = np.asarray(tr.kinetic + tr.potential + tr.elastic_knee)
+    assert np.max(np.diff(stored)) < PASSIVITY_TOL
+    assert float(tr.dissipated[-1]) > 0.0
+    total = np.asarray(tr.total_energy)
+    assert np.max(np.abs(total - total[0])) < BALANCE_RTOL * float(tr.dissipated[-1])

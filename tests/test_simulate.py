@@ -1,0 +1,61 @@
+"""simulate: vmap equals single calls, failures flagged without NaN, gradients match finite differences."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxwalk.initial import initial_state
+from jaxwalk.params import WalkerConfig
+from jaxwalk.presets import default_params
+from jaxwalk.simulate import FATAL, HIP_LOW, make_state, simulate_steps
+
+VMAP_TOL = 1e-12  # vmapped and single rollouts run the same float64 operations
+GRAD_RTOL = 1e-5  # forward-mode (IFT) gradient vs central differences, issue requirement
+
+
+def test_vmap_over_slopes_equals_single_calls():
+    p = default_params()
+    cfg = WalkerConfig(knee="pin")
+    s0 = initial_state(p, "pin")
+    slopes = jnp.deg2rad(jnp.array([-0.8, -1.0, -1.2]))
+    batched = jax.vmap(lambda s: simulate_steps(p.replace(slope=s), s0, cfg, 4, 50))(slopes)
+    for i, s in enumerate(slopes):
+        single = simulate_steps(p.replace(slope=s), s0, cfg, 4, 50)
+        np.testing.assert_allclose(batched.q[i], single.q, atol=VMAP_TOL, rtol=0)
+        np.testing.assert_allclose(batched.grf[i], single.grf, atol=1e-9, rtol=VMAP_TOL)
+
+
+def test_fall_is_flagged_and_state_stays_finite():
+    p = default_params()
+    q = jnp.array([0.0, 0.3, 0.2, 0.0, -0.2, 0.0])  # hip far below the leg length
+    tr = simulate_steps(p, make_state(q, jnp.zeros(6)), WalkerConfig(knee="pin"), 3, 20)
+    assert int(tr.status[-1]) & HIP_LOW
+    assert int(tr.status[-1]) & FATAL
+    for leaf in jax.tree_util.tree_leaves(tr):
+        assert np.all(np.isfinite(np.asarray(leaf)))
+
+
+def test_gradient_of_rollout_matches_finite_differences_across_phi_zero():
+    """d x_hip(T) / d (b1..b4, slope, k_knee) for the 4B walker over 20 ms; the trailing knee's phi
+    starts at -0.0118 and crosses 0 as it flexes."""
+    p = default_params()
+    cfg = WalkerConfig(knee="fourbar")
+    s0 = initial_state(p, "fourbar")
+    names = ["b1", "b2", "b3", "b4", "slope", "k_knee"]
+    x0 = jnp.array([float(getattr(p, n)) for n in names])
+
+    def final_x(x):
+        pp = p.replace(**dict(zip(names, x, strict=True)))
+        tr = simulate_steps(pp, s0, cfg, 2, 100)
+        return tr.q[-1, 0], tr.q[:, 5]
+
+    f = jax.jit(final_x)
+    _, phi = f(x0)
+    assert float(phi[0]) < 0.0 < float(phi[-1])
+    grad = jax.jit(jax.jacfwd(lambda x: final_x(x)[0]))(x0)
+    for i in range(len(names)):
+        eps = 1e-6 * max(abs(float(x0[i])), 1e-3)
+        e = jnp.zeros_like(x0).at[i].set(eps)
+        fd = (f(x0 + e)[0] - f(x0 - e)[0]) / (2 * eps)
+        assert np.isfinite(float(grad[i]))
+        assert abs(float(grad[i]) - float(fd)) <= GRAD_RTOL * abs(float(fd)) + 1e-10, (names[i], grad[i], fd)
