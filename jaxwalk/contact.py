@@ -23,7 +23,8 @@ leg's knee is flexed by more than ``scuff_angle``. The stance leg's knee rests i
 (clearance about 1 mm in the rigid gait) grazes the ground at the second step and trips.
 
 F_n >= 0 always and vanishes with the penetration; the friction is regularised Coulomb. The softplus
-arguments are floored before the fractional power (a ``safe power``) so that no derivative is NaN when softplus underflows to 0.
+arguments are floored before the fractional power (a ``safe power``) so that no derivative is NaN
+when softplus underflows to 0.
 """
 
 from __future__ import annotations
