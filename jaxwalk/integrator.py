@@ -31,6 +31,8 @@ RADAU_C = np.array([1.0 / 3.0, 1.0])
 RADAU_B = np.array([3.0 / 4.0, 1.0 / 4.0])
 RADAU_RR = RADAU_R @ RADAU_R
 ORDER = 3
+#: Newton stops early once its relative update is below this (the error after it is smaller still)
+STOP_TOL = 1e-10
 
 
 def exact_jacobian(acc_fn):
@@ -93,19 +95,31 @@ def radau_step(acc_fn, q0, v0, h, a_guess, lu, iters: int):
         return a - jax.vmap(acc_fn)(qs, vs)
 
     def solve(f, a_init):
-        def body(_, carry):
-            a, _ = carry
+        # at most ``iters`` iterations; stops early once the update is below STOP_TOL (a while_loop:
+        # under vmap it runs until every member has stopped, so a batch costs its slowest member)
+        def update(a):
             r = f(a).reshape(2 * n)
             if callable(lu):
                 qs, vs = stage_states(q0, v0, h, a)
                 fac = newton_lu(lu, qs[-1], vs[-1], h)
             else:
                 fac = lu
-            da = lu_solve(fac, r).reshape(2, n)
-            return a - da, da
+            return lu_solve(fac, r).reshape(2, n)
 
-        a, da = jax.lax.fori_loop(0, iters, body, (a_init, jnp.zeros_like(a_init)))
-        err = jnp.max(jnp.abs(da)) / (1.0 + jnp.max(jnp.abs(a)))
+        def rel(da, a):
+            return jnp.max(jnp.abs(da)) / (1.0 + jnp.max(jnp.abs(a)))
+
+        def cond(carry):
+            i, _, err = carry
+            return (i < iters) & (err > STOP_TOL)
+
+        def body(carry):
+            i, a, _ = carry
+            da = update(a)
+            a = a - da
+            return i + 1, a, rel(da, a)
+
+        _, a, err = jax.lax.while_loop(cond, body, (0, a_init, jnp.asarray(jnp.inf, a_init.dtype)))
         return a, err
 
     a, err = jax.lax.custom_root(residual, a_guess, solve, _tangent_solve, has_aux=True)

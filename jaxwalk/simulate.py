@@ -130,7 +130,7 @@ def _step_block(p: WalkerParams, config: WalkerConfig, state: State):
     predictor), not at its start: when a foot strikes or the kneecap engages during the step, the
     start has no contact stiffness and a start-point Jacobian makes the fixed Newton budget diverge.
     A step whose Newton update is still above ``config.newton_tol`` is redone as
-    ``config.substeps`` substeps with the Newton matrix rebuilt at every iterate and twice the
+    ``config.substeps`` substeps with the Newton matrix rebuilt at every iterate and four times the
     Newton budget (``lax.cond``: only paid when taken
     in a single simulation; under ``vmap`` both branches run, see README "Performance").
     """
@@ -159,7 +159,7 @@ def _step_block(p: WalkerParams, config: WalkerConfig, state: State):
 
         def sub(c, _):
             s, e, f = c
-            q1, v1, a, diss, err, fmax = advance(s, hs, jac, 2 * config.newton_iters)
+            q1, v1, a, diss, err, fmax = advance(s, hs, jac, 4 * config.newton_iters)
             s = dataclasses.replace(s, q=q1, qd=v1, a=a, dissipated=diss)
             return (s, jnp.maximum(e, err), jnp.maximum(f, fmax)), None
 
