@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxwalk.kinematics import contact_psis, foot_points
-from jaxwalk.params import WalkerParams
+from jaxwalk.params import WalkerConfig, WalkerParams
 
 HC_SMOOTH = 1e-2  # dimensionless softplus width of the Hunt-Crossley factor (1 - c v_n)
 _TINY = 1e-30  # floor before fractional powers
@@ -43,16 +43,19 @@ def _softpos(x, w):
     return w * jax.nn.softplus(x / w)
 
 
-def kneecap_torque(theta_k, theta_k_dot, p: WalkerParams):
+def kneecap_torque(theta_k, theta_k_dot, p: WalkerParams, pull: bool = False):
     """Kneecap torque on theta_k [N m] (>= 0) and its conservative part -d(kneecap_energy)/d theta_k.
 
     The conservative part is exactly the derivative of :func:`kneecap_energy`, so that the energy
     bookkeeping (dissipated power = -(tau - elastic) * theta_k_dot) balances to integration error.
+    ``pull=True`` drops the push-only clamp, as the lab's code does: the damper may then pull the knee
+    back towards the stop while it leaves (for comparison runs only).
     """
     pen = _softpos(-theta_k, p.knee_width)
     gate = jax.nn.sigmoid(-theta_k / p.knee_width)  # = -d pen / d theta_k
     elastic = p.k_knee * pen * gate
-    tau = gate * _softpos(p.k_knee * pen - p.c_knee * gate * theta_k_dot, p.knee_torque_width)
+    raw = p.k_knee * pen - p.c_knee * gate * theta_k_dot
+    tau = gate * (raw if pull else _softpos(raw, p.knee_torque_width))
     return tau, elastic
 
 
@@ -97,7 +100,7 @@ def contact_state(q, qd, p: WalkerParams, knee: str):
     return jac, fp(q), jac @ qd
 
 
-def generalized_forces(q, qd, p: WalkerParams, knee: str, *, contact=True, kneecap=True):
+def generalized_forces(q, qd, p: WalkerParams, config: WalkerConfig):
     """Generalized kneecap and ground forces, with what descriptors need.
 
     Returns:
@@ -109,12 +112,13 @@ def generalized_forces(q, qd, p: WalkerParams, knee: str, *, contact=True, kneec
     grf = jnp.zeros((2, 2))
     tau = jnp.zeros(2)
     pos = vel = jnp.zeros((2, 2))
-    if kneecap:
+    knee = config.knee
+    if config.kneecap:
         tk, tkd = q[jnp.array([3, 5])], qd[jnp.array([3, 5])]
-        tau, tau_el = kneecap_torque(tk, tkd, p)
+        tau, tau_el = kneecap_torque(tk, tkd, p, pull=config.kneecap_pull)
         Q = Q.at[jnp.array([3, 5])].add(tau)
         p_diss = p_diss - jnp.sum((tau - tau_el) * tkd)
-    if contact:
+    if config.contact:
         jac, pos, vel = contact_state(q, qd, p, knee)
         grf, f_el = jax.vmap(lambda y, v: ground_force(y, v, p))(pos[:, 1], vel)
         gate = jax.nn.sigmoid((p.scuff_angle - q[jnp.array([3, 5])]) / p.scuff_width)

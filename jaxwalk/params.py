@@ -114,6 +114,7 @@ class WalkerConfig:
             each with a fresh Newton matrix (1 = never).
         contact: ground contact on (tests switch it off to check energy conservation).
         kneecap: kneecaps on.
+        kneecap_pull: let the kneecap damper pull, as the lab's code does (default False: push-only).
     """
 
     knee: KneeKind = "fourbar"
@@ -123,6 +124,7 @@ class WalkerConfig:
     substeps: int = 4
     contact: bool = True
     kneecap: bool = True
+    kneecap_pull: bool = False
 
     def __post_init__(self):
         if self.knee not in ("pin", "fourbar"):

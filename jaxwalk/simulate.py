@@ -143,9 +143,7 @@ def _step_block(p: WalkerParams, config: WalkerConfig, state: State):
         return jax.lax.stop_gradient(newton_lu(jac, st.q + hh * st.qd + 0.5 * hh**2 * a, st.qd + hh * a, hh))
 
     def forces(q, v):
-        return contact.generalized_forces(
-            q, v, p, config.knee, contact=config.contact, kneecap=config.kneecap
-        )[1]
+        return contact.generalized_forces(q, v, p, config)[1]
 
     def advance(st: State, hh, lu, iters=config.newton_iters):
         q1, v1, a, qs, vs, err = radau_step(acc, st.q, st.qd, hh, st.a, lu, iters)

@@ -13,7 +13,7 @@ from jaxwalk.params import WalkerConfig, WalkerParams
 def acceleration(q, qd, p: WalkerParams, config: WalkerConfig):
     """Generalized accelerations qdd (6,) and the force aux dict of :func:`contact.generalized_forces`."""
     M, bias, Qg = dynamics.mass_matrix_terms(q, qd, p, config.knee)
-    Q, aux = contact.generalized_forces(q, qd, p, config.knee, contact=config.contact, kneecap=config.kneecap)
+    Q, aux = contact.generalized_forces(q, qd, p, config)
     qdd = jnp.linalg.solve(M, Qg + Q - bias)
     return qdd, aux
 
@@ -29,9 +29,7 @@ def stiff_jacobian(q, qd, p: WalkerParams, config: WalkerConfig):
     M = dynamics.mass_matrix_terms(q, qd, p, config.knee)[0]
 
     def forces(y):
-        return contact.generalized_forces(
-            y[:6], y[6:], p, config.knee, contact=config.contact, kneecap=config.kneecap
-        )[0]
+        return contact.generalized_forces(y[:6], y[6:], p, config)[0]
 
     k = jnp.linalg.solve(M, jax.jacfwd(forces)(jnp.concatenate([q, qd])))
     return k[:, :6], k[:, 6:]
