@@ -89,7 +89,11 @@ class WalkerParams:
     # --- environment and numerics ---
     slope: jax.Array = _field("ground slope [rad], paper sign: negative is downhill")
     g: jax.Array = _field("gravitational acceleration [m/s^2]")
-    dt: jax.Array = _field("integrator time step [s]")
+    dt: jax.Array = _field("integrator time step [s] (fixed-step runs; first step of adaptive runs)")
+    rtol: jax.Array = _field("relative local error tolerance of adaptive runs [-]")
+    atol: jax.Array = _field("absolute local error tolerance of adaptive runs [m, m/s, rad, rad/s]")
+    dt_min: jax.Array = _field("smallest adaptive step [s]; a step that fails there is flagged")
+    dt_max: jax.Array = _field("largest adaptive step [s]")
 
     def replace(self, **changes) -> WalkerParams:
         """Return a copy with some fields replaced (floats are converted to float64 arrays)."""
@@ -112,6 +116,8 @@ class WalkerConfig:
         jac_every: rebuild the Newton Jacobian every this many steps (1 = every step).
         substeps: a step whose Newton budget did not converge is redone as this many substeps,
             each with a fresh Newton matrix (1 = never).
+        max_steps_per_output: adaptive runs: step budget per output interval (exceeding it is
+            flagged as an integrator failure).
         contact: ground contact on (tests switch it off to check energy conservation).
         kneecap: kneecaps on.
         kneecap_pull: let the kneecap damper pull, as the lab's code does (default False: push-only).
@@ -122,6 +128,7 @@ class WalkerConfig:
     newton_tol: float = 1e-6
     jac_every: int = 1
     substeps: int = 4
+    max_steps_per_output: int = 4000
     contact: bool = True
     kneecap: bool = True
     kneecap_pull: bool = False

@@ -65,7 +65,9 @@ CONTACT_DEFAULTS = dict(
     scuff_width=0.01,
 )
 KNEE_SMOOTHING_DEFAULTS = dict(knee_width=1.0e-4, knee_torque_width=1.0e-2)
-DT_DEFAULT = 1.0e-4  # the largest step with no Newton failure at heel strike (benchmarks/README.md)
+# adaptive steps: GRF peak and hip position agree with rtol = 1e-6 to 4 digits at 1e-4 (benchmarks/README.md)
+ADAPTIVE_DEFAULTS = dict(rtol=1e-5, atol=1e-5, dt_min=1e-6, dt_max=5e-3)
+DT_DEFAULT = 1.0e-4  # fixed-step runs: dt = 4e-4 falls, 2e-4 has Newton failures at heel strike
 
 
 def arc_foot(radius: float, half_angle: float) -> dict:
@@ -140,6 +142,7 @@ def from_lab_factors(
         **arc_foot(f["footsize"] * Lall_, f["er"]),
         **CONTACT_DEFAULTS,
         **KNEE_SMOOTHING_DEFAULTS,
+        **ADAPTIVE_DEFAULTS,
     )
     params = WalkerParams(**{k: as_leaf(v) for k, v in vals.items()})
     return params.replace(theta_bt=float(derive_theta_bt(params)))

@@ -28,12 +28,14 @@ NEWTON_NOT_CONVERGED = 1
 NONFINITE = 2
 HIP_LOW = 4
 KNEE_OUT_OF_RANGE = 8
-FATAL = NONFINITE | HIP_LOW | KNEE_OUT_OF_RANGE
+MAX_STEPS = 16
+FATAL = NONFINITE | HIP_LOW | KNEE_OUT_OF_RANGE | MAX_STEPS
 STATUS_TEXT = {
     NEWTON_NOT_CONVERGED: "Newton did not converge",
     NONFINITE: "non-finite state (integrator failure)",
     HIP_LOW: "hip fell below 70 % of the leg length",
     KNEE_OUT_OF_RANGE: "knee angle left [-20, 120] deg",
+    MAX_STEPS: "adaptive step budget exhausted (integrator failure)",
 }
 HIP_LOW_FRACTION = 0.7
 KNEE_RANGE = (math.radians(-20.0), math.radians(120.0))
@@ -87,6 +89,8 @@ class Trajectory:
         kinetic, potential, elastic_knee, elastic_ground: energies [J].
         dissipated: energy dissipated since t = 0 (kneecap + contact damping + friction) [J].
         newton_err: largest relative Newton update since the previous sample.
+        n_steps: integrator steps attempted since the previous sample (rejected ones included).
+        n_rejected: adaptive steps rejected since the previous sample.
         status: status bits (see ``describe_status``), sticky.
         final: the :class:`State` at the end (to continue a simulation).
     """
@@ -104,6 +108,8 @@ class Trajectory:
     elastic_ground: jax.Array
     dissipated: jax.Array
     newton_err: jax.Array
+    n_steps: jax.Array
+    n_rejected: jax.Array
     status: jax.Array
     final: State
 
@@ -123,54 +129,72 @@ def _status_of(q, qd, err, p: WalkerParams, config: WalkerConfig):
     return (s | jnp.where(out, KNEE_OUT_OF_RANGE, 0)).astype(jnp.int32)
 
 
-def _step_block(p: WalkerParams, config: WalkerConfig, state: State):
-    """``config.jac_every`` steps sharing one Newton matrix. Returns (state, newton_err, grf_max).
+def _predicted_lu(p: WalkerParams, config: WalkerConfig, st: State, h):
+    """Newton matrix at the predicted end of the step (explicit Taylor predictor), not its start:
+    when a foot strikes or the kneecap engages during the step, the start has no contact stiffness and
+    a start-point Jacobian makes the fixed Newton budget diverge."""
+    a = st.a[-1]
+    jac = lambda q, v: stiff_jacobian(q, v, p, config)  # noqa: E731
+    return jax.lax.stop_gradient(newton_lu(jac, st.q + h * st.qd + 0.5 * h**2 * a, st.qd + h * a, h))
 
-    The Newton matrix is evaluated at the predicted end of the first step (explicit Taylor
-    predictor), not at its start: when a foot strikes or the kneecap engages during the step, the
-    start has no contact stiffness and a start-point Jacobian makes the fixed Newton budget diverge.
-    A step whose Newton update is still above ``config.newton_tol`` is redone as
-    ``config.substeps`` substeps with the Newton matrix rebuilt at every iterate and four times the
-    Newton budget (``lax.cond``: only paid when taken
-    in a single simulation; under ``vmap`` both branches run, see README "Performance").
-    """
-    h = p.dt
+
+def _advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu, iters: int):
+    """One Radau step from ``st``: (q1, v1, stage guess, dissipated, newton_err, grf_max, a, vs)."""
     acc = lambda q, v: acceleration(q, v, p, config)[0]  # noqa: E731
+    q1, v1, a, qs, vs, err = radau_step(acc, st.q, st.qd, h, st.a, lu, iters)
+    aux = jax.vmap(lambda q, v: contact.generalized_forces(q, v, p, config)[1])(qs, vs)
+    diss = st.dissipated + h * jnp.sum(RADAU_B * aux["p_diss"])
+    fmax = jnp.max(aux["grf"][:, :, 1], axis=0)
+    return q1, v1, jnp.stack([a[-1], a[-1]]), diss, err, fmax, a, vs
+
+
+def _robust_advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu):
+    """:func:`_advance`, redone as ``config.substeps`` substeps when Newton did not converge.
+
+    The substeps rebuild the Newton matrix at every iterate and get four times the Newton budget
+    (``lax.cond``: only paid when taken in a single simulation; under ``vmap`` both branches run).
+    """
+    res = _advance(p, config, st, h, lu, config.newton_iters)[:6]
+    if config.substeps == 1:
+        return res
     jac = lambda q, v: stiff_jacobian(q, v, p, config)  # noqa: E731
 
-    def predicted_lu(st: State, hh):
-        a = st.a[-1]
-        return jax.lax.stop_gradient(newton_lu(jac, st.q + hh * st.qd + 0.5 * hh**2 * a, st.qd + hh * a, hh))
-
-    def forces(q, v):
-        return contact.generalized_forces(q, v, p, config)[1]
-
-    def advance(st: State, hh, lu, iters=config.newton_iters):
-        q1, v1, a, qs, vs, err = radau_step(acc, st.q, st.qd, hh, st.a, lu, iters)
-        aux = jax.vmap(forces)(qs, vs)
-        diss = st.dissipated + hh * jnp.sum(RADAU_B * aux["p_diss"])
-        fmax = jnp.max(aux["grf"][:, :, 1], axis=0)
-        return q1, v1, jnp.stack([a[-1], a[-1]]), diss, err, fmax
-
-    def substepped(st: State):
+    def substepped():
         hs = h / config.substeps
 
         def sub(c, _):
             s, e, f = c
-            q1, v1, a, diss, err, fmax = advance(s, hs, jac, 4 * config.newton_iters)
+            q1, v1, a, diss, err, fmax = _advance(p, config, s, hs, jac, 4 * config.newton_iters)[:6]
             s = dataclasses.replace(s, q=q1, qd=v1, a=a, dissipated=diss)
             return (s, jnp.maximum(e, err), jnp.maximum(f, fmax)), None
 
         (s, e, f), _ = jax.lax.scan(sub, (st, jnp.zeros(()), jnp.zeros(2)), None, length=config.substeps)
         return s.q, s.qd, s.a, s.dissipated, e, f
 
-    lu = predicted_lu(state, h)
+    return jax.lax.cond(res[4] > config.newton_tol, substepped, lambda: res)
 
-    def live_step(st: State):
-        res = advance(st, h, lu)
-        if config.substeps > 1:
-            res = jax.lax.cond(res[4] > config.newton_tol, lambda: substepped(st), lambda: res)
-        return res
+
+def _commit(p: WalkerParams, config: WalkerConfig, st: State, h, res, accept=True):
+    """Apply a step result to the state: sticky status, freeze on a fatal flag (never NaN)."""
+    q1, v1, a, diss, err, fmax = res
+    alive = (st.status & FATAL) == 0
+    status = st.status | _status_of(q1, v1, err, p, config)
+    keep = alive & ((status & FATAL) == 0) & accept
+    new = State(
+        t=jnp.where(accept, st.t + h, st.t),
+        q=jnp.where(keep, q1, st.q),
+        qd=jnp.where(keep, v1, st.qd),
+        dissipated=jnp.where(keep, diss, st.dissipated),
+        a=jnp.where(keep, a, st.a),
+        status=jnp.where(alive & accept, status, st.status),
+    )
+    return new, jnp.where(keep, err, 0.0), jnp.where(keep, fmax, 0.0)
+
+
+def _step_block(p: WalkerParams, config: WalkerConfig, state: State):
+    """``config.jac_every`` fixed steps sharing one Newton matrix. Returns (state, newton_err, grf_max)."""
+    h = p.dt
+    lu = _predicted_lu(p, config, state, h)
 
     def frozen(st: State):
         return st.q, st.qd, st.a, st.dissipated, jnp.zeros(()), jnp.zeros(2)
@@ -179,24 +203,67 @@ def _step_block(p: WalkerParams, config: WalkerConfig, state: State):
     def one(st: State, _):
         alive = (st.status & FATAL) == 0
         # a failed member stops computing (in a single simulation; under vmap both branches run)
-        q1, v1, a, diss, err, fmax = jax.lax.cond(alive, live_step, frozen, st)
-        status = st.status | _status_of(q1, v1, err, p, config)
-        keep = alive & ((status & FATAL) == 0)
-        new = State(
-            t=st.t + h,
-            q=jnp.where(keep, q1, st.q),
-            qd=jnp.where(keep, v1, st.qd),
-            dissipated=jnp.where(keep, diss, st.dissipated),
-            a=jnp.where(keep, a, st.a),
-            status=jnp.where(alive, status, st.status),
-        )
-        return new, (jnp.where(keep, err, 0.0), jnp.where(keep, fmax, 0.0))
+        res = jax.lax.cond(alive, lambda s: _robust_advance(p, config, s, h, lu), frozen, st)
+        new, err, fmax = _commit(p, config, st, h, res)
+        return new, (err, fmax)
 
     state, (errs, fmax) = jax.lax.scan(one, state, None, length=config.jac_every)
     return state, jnp.max(errs), jnp.max(fmax, axis=0)
 
 
-def _sample(p: WalkerParams, config: WalkerConfig, st: State, err, fmax) -> Trajectory:
+# --- adaptive step size --------------------------------------------------------------------------
+#: weight of the embedded second-order estimate: err = h GAMMA0 (f0 - 1.5 F1 + 0.5 F2), the difference
+#: between Radau's quadrature (0, 3/4, 1/4) and the order-2 one (GAMMA0, 3/4 - 1.5 GAMMA0, 1/4 + GAMMA0/2)
+#: on the nodes (0, 1/3, 1)
+GAMMA0 = 1.0 / 6.0
+SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 4.0
+
+
+def _adaptive_interval(p: WalkerParams, config: WalkerConfig, st: State, h, t_end):
+    """Adaptive Radau steps from st.t to t_end (the last step lands on it). Returns (state, h, err, fmax).
+
+    Local error: the embedded estimate above on (q, qd), scaled by atol + rtol |y| (RMS norm), the
+    step accepted if <= 1 and Newton converged; the next step h * clip(0.9 err^(-1/3), 0.2, 4). A
+    Newton failure quarters the step. A step at dt_min is accepted whatever its error (flagged if
+    Newton failed). A bounded ``while_loop``: under vmap each member keeps its own step size and the
+    batch runs until its slowest member is done.
+    """
+
+    def cond(c):
+        s, _, n, _, _, _ = c
+        return (s.t < t_end - 1e-12) & (n < config.max_steps_per_output) & ((s.status & FATAL) == 0)
+
+    def body(c):
+        s, hp, n, emax, fmax, nrej = c
+        hh = jnp.clip(jnp.minimum(hp, t_end - s.t), 0.0, p.dt_max)
+        lu = _predicted_lu(p, config, s, hh)
+        q1, v1, a1, diss, nerr, fm, a, vs = _advance(p, config, s, hh, lu, config.newton_iters)
+        e_v = hh * GAMMA0 * (s.a[-1] - 1.5 * a[0] + 0.5 * a[1])
+        e_q = hh * GAMMA0 * (s.qd - 1.5 * vs[0] + 0.5 * vs[1])
+        y0 = jnp.concatenate([s.q, s.qd])
+        y1 = jnp.concatenate([q1, v1])
+        scale = p.atol + p.rtol * jnp.maximum(jnp.abs(y0), jnp.abs(y1))
+        err = jnp.sqrt(jnp.mean((jnp.concatenate([e_q, e_v]) / scale) ** 2))
+        err = jnp.where(jnp.isfinite(err), err, jnp.inf)
+        newton_ok = nerr <= config.newton_tol
+        at_min = hh <= p.dt_min * (1 + 1e-9)
+        accept = (newton_ok & (err <= 1.0)) | at_min
+        fac = jnp.where(newton_ok, jnp.clip(SAFETY * err ** (-1.0 / 3.0), FAC_MIN, FAC_MAX), 0.25)
+        h_new = jnp.clip(hh * fac, p.dt_min, p.dt_max)
+        clipped = hh < hp * (1 - 1e-9)
+        h_next = jnp.where(accept & clipped, jnp.maximum(h_new, hp), h_new)
+        new, e, f = _commit(p, config, s, hh, (q1, v1, a1, diss, nerr, fm), accept)
+        return new, h_next, n + 1, jnp.maximum(emax, e), jnp.maximum(fmax, f), nrej + (~accept)
+
+    zero = jnp.zeros((), jnp.int32)
+    init = (st, h, zero, jnp.zeros(()), jnp.zeros(2), zero)
+    s, h, n, emax, fmax, nrej = jax.lax.while_loop(cond, body, init)
+    over = (n >= config.max_steps_per_output) & (s.t < t_end - 1e-12)
+    s = dataclasses.replace(s, status=s.status | jnp.where(over, MAX_STEPS, 0).astype(jnp.int32))
+    return s, h, emax, fmax, n, nrej
+
+
+def _sample(p: WalkerParams, config: WalkerConfig, st: State, err, fmax, n_steps=0, n_rej=0) -> Trajectory:
     _, aux = acceleration(st.q, st.qd, p, config)
     e = energies(st.q, st.qd, p, config)
     return Trajectory(
@@ -209,6 +276,8 @@ def _sample(p: WalkerParams, config: WalkerConfig, st: State, err, fmax) -> Traj
         contact_pos=lowest_points(st.q, p, config.knee),
         dissipated=st.dissipated,
         newton_err=err,
+        n_steps=jnp.asarray(n_steps, jnp.int32),
+        n_rejected=jnp.asarray(n_rej, jnp.int32),
         status=st.status,
         final=None,
         **e,
@@ -244,13 +313,51 @@ def simulate_steps(
             return (s, jnp.maximum(e, e1), jnp.maximum(f, f1)), None
 
         (st, err, fmax), _ = jax.lax.scan(blk, (st, jnp.zeros(()), jnp.zeros(2)), None, length=n_blocks)
-        return st, _sample(params, config, st, err, fmax)
+        return st, _sample(params, config, st, err, fmax, save_every)
 
     # stage guess: the acceleration at the start (the guess carried in state0 may be stale or zero)
     a0 = acceleration(state0.q, state0.qd, params, config)[0]
     state0 = dataclasses.replace(state0, a=jnp.stack([a0, a0]))
     first = _sample(params, config, state0, jnp.zeros(()), jnp.zeros(2))
     final, traj = jax.lax.scan(out_step, state0, None, length=n_out)
+    cat = lambda a, b: jnp.concatenate([a[None], b], axis=0)  # noqa: E731
+    fields = {
+        f.name: cat(getattr(first, f.name), getattr(traj, f.name))
+        for f in dataclasses.fields(Trajectory)
+        if f.name != "final"
+    }
+    return Trajectory(final=final, **fields)
+
+
+@partial(jax.jit, static_argnames=("config", "n_out"))
+def simulate_adaptive(
+    params: WalkerParams, state0: State, config: WalkerConfig, n_out: int, out_dt
+) -> Trajectory:
+    """Adaptive-step Radau IIA rollout sampled every ``out_dt`` seconds (``n_out`` samples after t0).
+
+    Local error control by ``params.rtol`` / ``params.atol`` between ``params.dt_min`` and
+    ``params.dt_max``, first step ``params.dt`` (see :func:`_adaptive_interval`). Pure and jitted;
+    vmappable (a batch runs until its slowest member is done). Forward-mode derivatives (``jax.jvp``,
+    ``jax.jacfwd``) work; reverse mode does not pass a ``while_loop``: use :func:`simulate_steps` for
+    ``jax.grad``.
+
+    Returns:
+        :class:`Trajectory` with ``n_out + 1`` samples; a member that failed keeps its last good
+        state and its sample times continue on the output grid.
+    """
+    a0 = acceleration(state0.q, state0.qd, params, config)[0]
+    state0 = dataclasses.replace(state0, a=jnp.stack([a0, a0]))
+    t0 = state0.t
+
+    def out_step(carry, k):
+        st, h = carry
+        t_end = t0 + (k + 1) * out_dt
+        st, h, err, fmax, n, nrej = _adaptive_interval(params, config, st, h, t_end)
+        st_out = dataclasses.replace(st, t=jnp.asarray(t_end, st.t.dtype))
+        return (st_out, h), _sample(params, config, st_out, err, fmax, n, nrej)
+
+    first = _sample(params, config, state0, jnp.zeros(()), jnp.zeros(2))
+    (final, _), traj = jax.lax.scan(out_step, (state0, params.dt), jnp.arange(n_out))
     cat = lambda a, b: jnp.concatenate([a[None], b], axis=0)  # noqa: E731
     fields = {
         f.name: cat(getattr(first, f.name), getattr(traj, f.name))
@@ -278,16 +385,20 @@ def simulate(
     *,
     t_final: float,
     out_dt: float | None = 0.01,
+    adaptive: bool = True,
     check: bool = True,
 ) -> Trajectory:
-    """Host-side wrapper of :func:`simulate_steps`: a horizon in seconds, parameters validated.
+    """Host-side wrapper: a horizon in seconds, parameters validated.
 
     Args:
         params: unbatched walker parameters.
         state0: initial state (see :func:`jaxwalk.initial.initial_state`).
         config: static configuration (default ``WalkerConfig()``).
         t_final: horizon [s].
-        out_dt: output interval [s] (rounded to a multiple of dt).
+        out_dt: output interval [s] (fixed step: rounded to a multiple of dt).
+        adaptive: :func:`simulate_adaptive` (error-controlled steps, 5-15x faster; forward-mode
+            differentiable) if True, else fixed steps of ``params.dt`` with :func:`simulate_steps`
+            (reverse-mode differentiable).
         check: run :func:`jaxwalk.validate.validate` first.
     Returns:
         :class:`Trajectory`.
@@ -295,6 +406,11 @@ def simulate(
     config = WalkerConfig() if config is None else config
     if check:
         validate(params, config)
+    if adaptive:
+        if not (t_final > 0 and out_dt is not None and out_dt > 0):
+            raise ValueError(f"t_final and out_dt must be positive, got {t_final}, {out_dt}")
+        n_out = max(1, math.ceil(round(t_final / out_dt, 6)))
+        return simulate_adaptive(params, state0, config, n_out, out_dt)
     n_out, save_every = step_counts(float(params.dt), t_final, out_dt, config.jac_every)
     return simulate_steps(params, state0, config, n_out, save_every)
 

@@ -14,7 +14,7 @@ from jaxwalk.params import N_FOOT_COEFFS, WalkerConfig, WalkerParams
 
 _POSITIVE = (
     "M m_f I_f L_f m_t I_t L_t l_ty b1 b2 b3 b4 k_knee knee_width knee_torque_width "
-    "foot_a foot_b k_ground mu v_slip pen_width scuff_width g dt"
+    "foot_a foot_b k_ground mu v_slip pen_width scuff_width g dt rtol atol dt_min dt_max"
 ).split()
 _NONNEGATIVE = "c_knee c_ground l_f l_1t l_3f scuff_angle".split()
 MAX_SLOPE = math.radians(30.0)
@@ -53,6 +53,8 @@ def validate(params: WalkerParams, config: WalkerConfig | None = None) -> Walker
         raise ValueError("WalkerParams.l_1t must lie on the tibial link b1 (0 <= l_1t <= b1)")
     if float(params.l_3f) > float(params.b3):
         raise ValueError("WalkerParams.l_3f must lie on the femoral link b3 (0 <= l_3f <= b3)")
+    if not float(params.dt_min) <= float(params.dt_max):
+        raise ValueError("WalkerParams.dt_min must not exceed dt_max")
     if abs(float(params.slope)) >= MAX_SLOPE:
         raise ValueError(
             f"WalkerParams.slope = {math.degrees(float(params.slope)):.2f} deg is out of range "

@@ -59,3 +59,35 @@ def test_gradient_of_rollout_matches_finite_differences_across_phi_zero():
         fd = (f(x0 + e)[0] - f(x0 - e)[0]) / (2 * eps)
         assert np.isfinite(float(grad[i]))
         assert abs(float(grad[i]) - float(fd)) <= GRAD_RTOL * abs(float(fd)) + 1e-10, (names[i], grad[i], fd)
+
+
+ADAPTIVE_X_TOL = 1e-4  # [m] hip after 1.6 s, adaptive (rtol 1e-6) vs fixed dt = 1e-4 (both ~1e-6 accurate)
+
+
+def test_adaptive_matches_fixed_step_through_two_heel_strikes():
+    from jaxwalk.events import heel_strikes
+    from jaxwalk.simulate import simulate_adaptive
+
+    p = default_params().replace(rtol=1e-6, atol=1e-6)
+    cfg = WalkerConfig(knee="pin")
+    s0 = initial_state(p, "pin")
+    fixed = simulate_steps(p, s0, cfg, 160, 100)
+    adapt = simulate_adaptive(p, s0, cfg, 160, 0.01)
+    np.testing.assert_allclose(adapt.t, fixed.t, atol=1e-12)
+    assert abs(float(adapt.q[-1, 0] - fixed.q[-1, 0])) < ADAPTIVE_X_TOL
+    np.testing.assert_allclose(heel_strikes(adapt)[0], heel_strikes(fixed)[0], atol=2e-3)
+    assert int(adapt.n_steps.sum()) < 0.25 * int(fixed.n_steps.sum())  # the point of adapting
+    assert (int(adapt.status[-1]) & FATAL) == 0
+
+
+def test_vmapped_adaptive_equals_single_calls():
+    from jaxwalk.simulate import simulate_adaptive
+
+    p = default_params()
+    cfg = WalkerConfig(knee="pin")
+    s0 = initial_state(p, "pin")
+    slopes = jnp.deg2rad(jnp.array([-0.8, -1.2]))
+    batched = jax.vmap(lambda s: simulate_adaptive(p.replace(slope=s), s0, cfg, 10, 0.01))(slopes)
+    for i, s in enumerate(slopes):
+        single = simulate_adaptive(p.replace(slope=s), s0, cfg, 10, 0.01)
+        np.testing.assert_allclose(batched.q[i], single.q, atol=VMAP_TOL, rtol=0)
