@@ -37,7 +37,7 @@ import numpy as np
 from jaxwalk.initial import initial_state
 from jaxwalk.params import WalkerConfig
 from jaxwalk.presets import default_params
-from jaxwalk.simulate import simulate_steps, status_summary, step_counts
+from jaxwalk.simulate import simulate_adaptive, simulate_steps, status_summary, step_counts
 from jaxwalk.walker import acceleration, stiff_jacobian
 
 REPEATS = 3  # timed runs per contestant (median reported)
@@ -139,6 +139,32 @@ class Bench:
         if status != "ok":
             row.notes.append(f"status: {status}")
         return row, traj
+
+    def jaxwalk_adaptive(self, tol: float, out_dt: float = JAXWALK_OUT_DT, repeats=REPEATS):
+        """Adaptive-step jaxwalk run (``simulate_adaptive``) at rtol = atol = ``tol``; returns a Row."""
+        params = self.params.replace(rtol=tol, atol=tol)
+        n_out = int(round(self.t_final / out_dt))
+        t0 = time.perf_counter()
+        compiled = simulate_adaptive.lower(
+            params, self.state0, config=self.config, n_out=n_out, out_dt=out_dt
+        ).compile()
+        compile_s = time.perf_counter() - t0
+        wall, runs, traj = _median_time(lambda: compiled(params, self.state0, out_dt=out_dt), repeats)
+        steps = int(traj.n_steps.sum())
+        row = Row(
+            "jaxwalk adaptive", f"rtol=atol={tol:g}", wall=wall, runs=runs, compile_s=compile_s, steps=steps
+        )
+        row.grf_peak = float(jnp.max(traj.grf_max))
+        row.hip_end = np.asarray(traj.q[-1, :2])
+        energy = np.asarray(traj.total_energy)
+        row.notes.append(f"rejected {int(traj.n_rejected.sum())}")
+        row.notes.append(
+            f"dE_end={energy[-1] - energy[0]:+.1e} J, max|dE|={np.max(np.abs(energy - energy[0])):.1e} J"
+        )
+        status = status_summary(traj)
+        if status != "ok":
+            row.notes.append(f"status: {status}")
+        return row
 
     # ------------------------------------------------------------------ diffrax
     def diffrax_solver(self):
@@ -378,9 +404,10 @@ def main(argv=None) -> int:
 
     b = Bench(args.knee, t_final)
     if args.quick:
-        jw_dts, dx_tols, sp_runs = [1e-4], [1e-6], [("Radau", 1e-6)]
+        jw_dts, jw_tols, dx_tols, sp_runs = [1e-4], [1e-5], [1e-6], [("Radau", 1e-6)]
     else:
         jw_dts = [4e-4, 2e-4, 1e-4, 5e-5]
+        jw_tols = [1e-4, 1e-5, 1e-6]
         dx_tols = [1e-6, 1e-8, 1e-10]
         sp_runs = [("Radau", 1e-6), ("BDF", 1e-6), ("Radau", 1e-8), ("BDF", 1e-8)]
 
@@ -398,6 +425,9 @@ def main(argv=None) -> int:
     for dt in jw_dts:
         progress(f"jaxwalk dt={dt:g}")
         rows.append(b.jaxwalk(dt)[0])
+    for tol in jw_tols:
+        progress(f"jaxwalk adaptive tol={tol:g}")
+        rows.append(b.jaxwalk_adaptive(tol))
     progress("diffrax: compile")
     dx, dx_compile = b.diffrax_solver()
     for tol in dx_tols:

@@ -15,8 +15,8 @@ convergence measure (no extra residual evaluation), and callers flag it.
 Gradients: the stage solve is wrapped in ``jax.lax.custom_root``, so derivatives with respect to
 anything the vector field closes over (parameters, the state) come from the implicit function theorem
 at the converged stages, not from unrolling Newton. Rejected alternatives: unrolled Newton (gradients
-depend on the iteration count and cost memory per iteration); diffrax's Kvaerno5 (about 2x slower at
-the accuracy walking needs, see benchmarks/README.md).
+depend on the iteration count and cost memory per iteration); diffrax's Kvaerno5 + PID (8x the cost of
+fixed-step jaxwalk at rtol 1e-6 on a two-step walk, measured in benchmarks/README.md).
 """
 
 from __future__ import annotations
