@@ -86,6 +86,7 @@ class Trajectory:
         grf_max: (…, 2) largest normal force of each foot since the previous sample (all stages) [N].
         knee_torque: (…, 2) kneecap torques [N m].
         contact_pos: (…, 2, 2) lowest points of the feet [m].
+        contact_vel: (…, 2, 2) velocity (v_t, v_n) of the feet's material points at those points [m/s].
         kinetic, potential, elastic_knee, elastic_ground: energies [J].
         dissipated: energy dissipated since t = 0 (kneecap + contact damping + friction) [J].
         newton_err: largest relative Newton update since the previous sample.
@@ -102,6 +103,7 @@ class Trajectory:
     grf_max: jax.Array
     knee_torque: jax.Array
     contact_pos: jax.Array
+    contact_vel: jax.Array
     kinetic: jax.Array
     potential: jax.Array
     elastic_knee: jax.Array
@@ -274,6 +276,7 @@ def _sample(p: WalkerParams, config: WalkerConfig, st: State, err, fmax, n_steps
         grf_max=fmax,
         knee_torque=aux["knee_torque"],
         contact_pos=lowest_points(st.q, p, config.knee),
+        contact_vel=contact.contact_state(st.q, st.qd, p, config.knee)[2],
         dissipated=st.dissipated,
         newton_err=err,
         n_steps=jnp.asarray(n_steps, jnp.int32),
