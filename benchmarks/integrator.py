@@ -82,6 +82,17 @@ def _median_time(fn, repeats: int = REPEATS):
     return statistics.median(times), len(times), out
 
 
+def _energy_and_status_notes(row, traj) -> None:
+    """Append the energy drift (mechanical + elastic + dissipated) and any status flag to row.notes."""
+    energy = np.asarray(traj.total_energy)
+    row.notes.append(
+        f"dE_end={energy[-1] - energy[0]:+.1e} J, max|dE|={np.max(np.abs(energy - energy[0])):.1e} J"
+    )
+    status = status_summary(traj)
+    if status != "ok":
+        row.notes.append(f"status: {status}")
+
+
 class Bench:
     """The walker, its first-order vector field and the contestants' runners."""
 
@@ -130,14 +141,8 @@ class Bench:
         if abs(t_end - self.t_final) > 1e-9:
             row.notes.append(f"ends at t={t_end:.6f} s")
         fails = int((traj.newton_err > NEWTON_TOL).sum())
-        energy = np.asarray(traj.total_energy)
         row.notes.append(f"Newton-failed intervals {fails}/{n_out}")
-        row.notes.append(
-            f"dE_end={energy[-1] - energy[0]:+.1e} J, max|dE|={np.max(np.abs(energy - energy[0])):.1e} J"
-        )
-        status = status_summary(traj)
-        if status != "ok":
-            row.notes.append(f"status: {status}")
+        _energy_and_status_notes(row, traj)
         return row, traj
 
     def jaxwalk_adaptive(self, tol: float, out_dt: float = JAXWALK_OUT_DT, repeats=REPEATS):
@@ -156,14 +161,8 @@ class Bench:
         )
         row.grf_peak = float(jnp.max(traj.grf_max))
         row.hip_end = np.asarray(traj.q[-1, :2])
-        energy = np.asarray(traj.total_energy)
         row.notes.append(f"rejected {int(traj.n_rejected.sum())}")
-        row.notes.append(
-            f"dE_end={energy[-1] - energy[0]:+.1e} J, max|dE|={np.max(np.abs(energy - energy[0])):.1e} J"
-        )
-        status = status_summary(traj)
-        if status != "ok":
-            row.notes.append(f"status: {status}")
+        _energy_and_status_notes(row, traj)
         return row
 
     # ------------------------------------------------------------------ diffrax

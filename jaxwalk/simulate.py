@@ -287,6 +287,22 @@ def _sample(p: WalkerParams, config: WalkerConfig, st: State, err, fmax, n_steps
     )
 
 
+def _with_stage_guess(p: WalkerParams, config: WalkerConfig, st: State) -> State:
+    """Stage guess = the acceleration at the start (the guess carried in a state may be stale or zero)."""
+    a0 = acceleration(st.q, st.qd, p, config)[0]
+    return dataclasses.replace(st, a=jnp.stack([a0, a0]))
+
+
+def _prepend(first: Trajectory, traj: Trajectory, final: State) -> Trajectory:
+    """The initial sample followed by the scanned ones."""
+    fields = {
+        f.name: jnp.concatenate([getattr(first, f.name)[None], getattr(traj, f.name)], axis=0)
+        for f in dataclasses.fields(Trajectory)
+        if f.name != "final"
+    }
+    return Trajectory(final=final, **fields)
+
+
 @partial(jax.jit, static_argnames=("config", "n_out", "save_every"))
 def simulate_steps(
     params: WalkerParams, state0: State, config: WalkerConfig, n_out: int, save_every: int
@@ -318,18 +334,10 @@ def simulate_steps(
         (st, err, fmax), _ = jax.lax.scan(blk, (st, jnp.zeros(()), jnp.zeros(2)), None, length=n_blocks)
         return st, _sample(params, config, st, err, fmax, save_every)
 
-    # stage guess: the acceleration at the start (the guess carried in state0 may be stale or zero)
-    a0 = acceleration(state0.q, state0.qd, params, config)[0]
-    state0 = dataclasses.replace(state0, a=jnp.stack([a0, a0]))
+    state0 = _with_stage_guess(params, config, state0)
     first = _sample(params, config, state0, jnp.zeros(()), jnp.zeros(2))
     final, traj = jax.lax.scan(out_step, state0, None, length=n_out)
-    cat = lambda a, b: jnp.concatenate([a[None], b], axis=0)  # noqa: E731
-    fields = {
-        f.name: cat(getattr(first, f.name), getattr(traj, f.name))
-        for f in dataclasses.fields(Trajectory)
-        if f.name != "final"
-    }
-    return Trajectory(final=final, **fields)
+    return _prepend(first, traj, final)
 
 
 @partial(jax.jit, static_argnames=("config", "n_out"))
@@ -348,8 +356,7 @@ def simulate_adaptive(
         :class:`Trajectory` with ``n_out + 1`` samples; a member that failed keeps its last good
         state and its sample times continue on the output grid.
     """
-    a0 = acceleration(state0.q, state0.qd, params, config)[0]
-    state0 = dataclasses.replace(state0, a=jnp.stack([a0, a0]))
+    state0 = _with_stage_guess(params, config, state0)
     t0 = state0.t
 
     def out_step(carry, k):
@@ -361,13 +368,7 @@ def simulate_adaptive(
 
     first = _sample(params, config, state0, jnp.zeros(()), jnp.zeros(2))
     (final, _), traj = jax.lax.scan(out_step, (state0, params.dt), jnp.arange(n_out))
-    cat = lambda a, b: jnp.concatenate([a[None], b], axis=0)  # noqa: E731
-    fields = {
-        f.name: cat(getattr(first, f.name), getattr(traj, f.name))
-        for f in dataclasses.fields(Trajectory)
-        if f.name != "final"
-    }
-    return Trajectory(final=final, **fields)
+    return _prepend(first, traj, final)
 
 
 def step_counts(dt: float, t_final: float, out_dt: float | None, jac_every: int = 1) -> tuple[int, int]:
