@@ -35,6 +35,12 @@ def mass_matrix_terms(q, qd, p: WalkerParams, knee: str):
     return jac.T @ wj, wj.T @ gamma, wj.T @ inertial_gravity(p)
 
 
+def mass_matrix(q, p: WalkerParams, knee: str):
+    """Mass matrix M(q) = J^T W J alone (6, 6), without the velocity-product term's second derivatives."""
+    jac = jax.jacfwd(lambda x: inertial_coords(x, p, knee))(q)
+    return jac.T @ (inertial_weights(p)[:, None] * jac)
+
+
 def kinetic_energy(q, qd, p: WalkerParams, knee: str):
     """Kinetic energy [J]."""
     rdot = jax.jvp(lambda x: inertial_coords(x, p, knee), (q,), (qd,))[1]

@@ -275,8 +275,10 @@ def _sample(p: WalkerParams, config: WalkerConfig, st: State, err, fmax, n_steps
         grf=aux["grf"],
         grf_max=fmax,
         knee_torque=aux["knee_torque"],
-        contact_pos=lowest_points(st.q, p, config.knee),
-        contact_vel=contact.contact_state(st.q, st.qd, p, config.knee)[2],
+        contact_pos=aux["contact_pos"] if config.contact else lowest_points(st.q, p, config.knee),
+        contact_vel=aux["contact_vel"]
+        if config.contact
+        else contact.contact_state(st.q, st.qd, p, config.knee)[2],
         dissipated=st.dissipated,
         newton_err=err,
         n_steps=jnp.asarray(n_steps, jnp.int32),

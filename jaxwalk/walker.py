@@ -26,7 +26,7 @@ def stiff_jacobian(q, qd, p: WalkerParams, config: WalkerConfig):
     slows simplified Newton by a factor of order h^2 |d(M^-1 b)/dq| (about 1e-6 here) while costing a
     fraction of the exact ``jax.jacfwd`` of the whole vector field (nested three levels deep).
     """
-    M = dynamics.mass_matrix_terms(q, qd, p, config.knee)[0]
+    M = dynamics.mass_matrix(q, p, config.knee)
 
     def forces(y):
         return contact.generalized_forces(y[:6], y[6:], p, config)[0]
