@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from jaxwalk.fourbar import derive_theta_bt
-from jaxwalk.params import G_STANDARD, N_FOOT_COEFFS, KneeKind, WalkerParams, as_leaf
+from jaxwalk.params import G_STANDARD, N_FOOT_COEFFS, WalkerParams, as_leaf
 
 # ---------------------------------------------------------------------------------------------
 
@@ -93,7 +93,6 @@ def from_lab_factors(
     name_or_factors: str | dict = "A",
     *,
     slope_deg: float = -1.0,
-    knee: KneeKind = "fourbar",
     Mall: float | None = None,
     Lall: float | None = None,
 ) -> WalkerParams:
@@ -105,13 +104,11 @@ def from_lab_factors(
     Args:
         name_or_factors: ``"A"`` or ``"B"`` (see :data:`LAB_FACTORS`) or a dict of factors.
         slope_deg: slope in degrees, paper sign (negative = downhill).
-        knee: only used to pick ``theta_bt``: both knees share every other field.
         Mall: total mass override [kg]; Lall: total leg length override [m].
     Returns:
         WalkerParams with the paper's Table I knee (scale L = 0.6) and theta_bt derived so that the
         tibia is parallel to the femur at phi = 0.
     """
-    del knee  # both knees share all parameters; kept for call-site readability
     f = dict(LAB_FACTORS[name_or_factors]) if isinstance(name_or_factors, str) else dict(name_or_factors)
     if Mall is not None:
         f["Mall"] = Mall

@@ -139,7 +139,7 @@ def test_icr_is_the_zero_velocity_point(p, phi_deg):
 
 
 def test_knee_map_pin():
-    p = presets.from_lab_factors("A", knee="pin")
+    p = presets.from_lab_factors("A")
     rng = np.random.default_rng(0)
     theta_f, theta_k = rng.uniform(-1, 1, (2, 7))
     theta_t, dk = fourbar.knee_map(theta_f, theta_k, p, "pin")

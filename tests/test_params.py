@@ -112,7 +112,7 @@ def test_replace_makes_float64_leaves():
 @pytest.mark.parametrize("param_set", ["A", "B"])
 @pytest.mark.parametrize("knee", ["pin", "fourbar"])
 def test_validate_accepts_built_in_sets(param_set, knee):
-    p = presets.from_lab_factors(param_set, knee=knee)
+    p = presets.from_lab_factors(param_set)
     assert validate(p, WalkerConfig(knee=knee)) is p
 
 
