@@ -1,0 +1,322 @@
+"""sweep: members and axes, vmapped == single calls, failing members, resume, bad results folders, sharding.
+
+Every simulating test uses the pin walker, 1.7 s horizons (two heel strikes: one complete step for the
+descriptors) and chunks of CHUNK members, so they share one compiled batch function (module fixtures).
+"""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+from types import SimpleNamespace
+
+import jax
+import numpy as np
+import pytest
+
+from jaxwalk import fourbar, sweep
+from jaxwalk.initial import initial_state
+from jaxwalk.params import WalkerConfig, WalkerParams
+from jaxwalk.presets import default_params
+from jaxwalk.simulate import simulate_adaptive
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+VMAP_TOL = 1e-12  # walking members, vmapped vs single (issue requirement): positions [m, rad], descriptors
+# Batched and unbatched XLA kernels round differently in the last bit; over 1.7 s with a heel strike and
+# a knee strike that grows to < 2e-13 in positions (measured), within VMAP_TOL, but impacts amplify it in:
+VEL_TOL = 1e-11  # final velocities, relative to their largest entry (measured 1.5e-12 after a knee strike)
+FORCE_RTOL = 1e-9  # peak normal forces (k_g = 1e7 N/m^1.5: dF/dpen ~ 5e5 N/m at 1 mm; measured 2e-10)
+FALL_TOL = 1e-8  # a member after its fall (hip hitting the ground, chaotic contact; measured 3e-10)
+PLACE_TOL = 1e-15  # [m] place_states vs initial_state: the same formula, traced vs op by op (a few ulp)
+FORCES = ("grf_raw", "grf_loading", "grf_raw_std", "grf_loading_std")
+T_FINAL = 1.7  # [s] two heel strikes of the default gait (0.76 s, 1.49 s): one complete step
+CHUNK = 4
+PIN = WalkerConfig(knee="pin")
+WALK = sweep.Walk(t_final=T_FINAL)
+# members: ok, falls (steep slope), falls (soft kneecap), invalid (|slope| >= 30 deg), ok, ok
+MIXED_AXES = {
+    "slope_deg": [-1.0, -10.0, -1.5, 40.0, -1.2, -0.8],
+    "k_knee": [30.0, 30.0, 0.5, 30.0, 30.0, 30.0],
+    "c_knee": [10.0, 10.0, 0.01, 10.0, 10.0, 10.0],
+}
+EXPECTED_STATUS = [sweep.OK, sweep.FELL, sweep.FELL, sweep.INVALID, sweep.OK, sweep.OK]
+
+
+def _mixed_spec():
+    return sweep.SweepSpec.list(default_params(), PIN, MIXED_AXES)
+
+
+@pytest.fixture(scope="module")
+def mixed(tmp_path_factory):
+    """The mixed sweep run uninterrupted into a folder (two chunks: 4 + 2 padded)."""
+    out = tmp_path_factory.mktemp("mixed")
+    return sweep.run_sweep(_mixed_spec(), WALK, out, chunk_size=CHUNK, progress=False)
+
+
+# --- axes and members (no simulation) ---------------------------------------------------------------
+
+
+def test_unknown_axis_names_are_rejected_with_a_suggestion():
+    with pytest.raises(ValueError, match=r"unknown sweep axis 'slop'.*did you mean slope"):
+        sweep.axis_target("slop")
+    with pytest.raises(ValueError, match="not an angle in rad"):
+        sweep.axis_target("k_knee_deg")
+    with pytest.raises(ValueError, match="state index must be in 0..5"):
+        sweep.axis_target("qd[6]")
+    p = default_params()
+    with pytest.raises(ValueError, match="x_h and y_h are placed"):
+        sweep.SweepSpec.grid(p, PIN, {"q[1]": [0.6]})
+    with pytest.raises(ValueError, match="sweep axes 'slope' and 'slope_deg' set the same entry"):
+        sweep.SweepSpec.grid(p, PIN, {"slope": [0.0], "slope_deg": [1.0]})
+    with pytest.raises(ValueError, match="same number of values"):
+        sweep.SweepSpec.list(p, PIN, {"slope_deg": [1.0, 2.0], "k_knee": [1.0]})
+    with pytest.raises(ValueError, match=r"values must have shape \(n,\) \+ \(2,\)"):
+        sweep.SweepSpec.list(p, PIN, {"foot_heel": [[1.0, 2.0, 3.0]]})
+
+
+def test_grid_members_cartesian_product_last_axis_fastest():
+    p = default_params()
+    spec = sweep.SweepSpec.grid(p, PIN, {"slope_deg": [-1.0, -2.0], "k_knee": [1.0, 2.0, 3.0], "qd[2]": -8.0})
+    assert spec.shape == (2, 3, 1) and spec.n_members == 6
+    leaves, q, qd = spec.inputs(np.arange(6))
+    np.testing.assert_array_equal(leaves["slope"], np.deg2rad([-1.0, -1.0, -1.0, -2.0, -2.0, -2.0]))
+    np.testing.assert_array_equal(leaves["k_knee"], [1.0, 2.0, 3.0] * 2)
+    np.testing.assert_array_equal(qd[:, 2], -8.0)
+    np.testing.assert_array_equal(leaves["m_f"], float(p.m_f))  # fixed leaves from the base
+    np.testing.assert_array_equal(q, np.repeat(spec.q0[None], 6, 0))
+    vals = spec.axis_values(np.array([4]))
+    assert vals["slope_deg"][0] == -2.0 and vals["k_knee"][0] == 2.0
+    indexed = sweep.SweepSpec.list(p, PIN, {"foot_coeffs[2]": [1e-3, 2e-3]})
+    np.testing.assert_array_equal(indexed.inputs(np.arange(2))[0]["foot_coeffs"][:, 2], [1e-3, 2e-3])
+
+
+def test_swept_fourbar_links_keep_the_geometry_consistent():
+    """theta_bt re-derived (tibia parallel at phi = 0), l_1t / l_3f keep their fraction of b1 / b3."""
+    p = default_params()
+    spec = sweep.SweepSpec.list(p, WalkerConfig(knee="fourbar"), {"b1": [0.017, 0.02], "b3": [0.006, 0.009]})
+    member, _, _ = spec.member(1)
+    assert float(member.theta_bt) == pytest.approx(float(fourbar.derive_theta_bt(member)), abs=1e-15)
+    assert float(member.theta_bt) != pytest.approx(float(p.theta_bt), abs=1e-3)
+    assert float(member.l_1t) == pytest.approx(0.02 * float(p.l_1t / p.b1), rel=1e-15)
+    assert float(member.l_3f) == pytest.approx(0.009 * float(p.l_3f / p.b3), rel=1e-15)
+    fixed = sweep.SweepSpec.list(p, WalkerConfig(knee="fourbar"), {"b1": [0.02]}, derive_fourbar=False)
+    assert float(fixed.member(0)[0].theta_bt) == float(p.theta_bt)
+
+
+@pytest.mark.parametrize("knee", ["pin", "fourbar"])
+def test_place_states_matches_initial_state(knee):
+    spec = sweep.SweepSpec.list(default_params(), WalkerConfig(knee=knee), {"slope_deg": [-1.0, -2.0]})
+    leaves, q, qd = spec.inputs(np.arange(2))
+    states = sweep.place_states(WalkerParams(**leaves), q, qd, knee)
+    for i, slope in enumerate((-1.0, -2.0)):
+        ref = initial_state(default_params(slope), knee)
+        np.testing.assert_allclose(states.q[i], ref.q, atol=PLACE_TOL, rtol=0)
+        np.testing.assert_array_equal(states.qd[i], ref.qd)
+
+
+# --- a mixed sweep ------------------------------------------------------------------------------------
+
+
+def _single_call(spec, i):
+    """Member i simulated alone (unbatched simulate_adaptive) and summarised on the host."""
+    p, q, qd = spec.member(i)
+    p1 = jax.tree.map(lambda a: np.asarray(a)[None], p)
+    s0 = jax.tree.map(lambda a: a[0], sweep.place_states(p1, q[None], qd[None], "pin"))
+    n_seg, n_out = WALK.segments()
+    assert n_seg == 1
+    traj = simulate_adaptive(p, s0, PIN, n_out, WALK.out_dt)
+    host = {n: np.asarray(getattr(traj, n)) for n in sweep._WALK_FIELDS}
+    return sweep.summarize_walk(SimpleNamespace(**host), p, WALK)
+
+
+def assert_same_member(got: dict, want: dict, i: int, fell: bool) -> None:
+    """Member i's columns agree: integers and texts exactly, floats to the tolerances above."""
+    for k, v in want.items():
+        a, b = np.asarray(got[k][i]), np.asarray(v)
+        msg = f"member {i}: {k}"
+        if b.dtype.kind != "f":
+            assert a == b, f"{msg}: {a} != {b}"
+        elif fell:
+            np.testing.assert_allclose(a, b, atol=FALL_TOL, rtol=FALL_TOL, err_msg=msg)
+        elif k in FORCES:
+            np.testing.assert_allclose(a, b, atol=0, rtol=FORCE_RTOL, err_msg=msg)
+        elif k == "qd_end":
+            assert np.max(np.abs(a - b)) <= VEL_TOL * np.max(np.abs(b)), msg
+        else:
+            np.testing.assert_allclose(a, b, atol=VMAP_TOL, rtol=VMAP_TOL, err_msg=msg)
+
+
+def test_vmapped_sweep_equals_a_loop_of_single_calls(mixed):
+    spec, d = mixed.spec, mixed.data
+    for i in np.nonzero(d["status"] != sweep.INVALID)[0]:
+        assert_same_member(d, _single_call(spec, int(i)), int(i), fell=d["status"][i] == sweep.FELL)
+
+
+def test_failing_members_get_their_status_and_do_not_poison_the_others(mixed):
+    d = mixed.data
+    assert mixed.complete and list(d["index"]) == list(range(6))
+    assert list(d["status"]) == EXPECTED_STATUS
+    assert str(d["status_text"][1]).startswith("fell at step ")
+    assert "hip fell below" in str(d["status_text"][1])
+    assert "knee angle left" in str(d["status_text"][2])
+    assert str(d["status_text"][3]).startswith("invalid parameters: WalkerParams.slope = 40.00 deg")
+    assert d["steps_walked"][3] == 0 and np.isnan(d["speed"][3])  # masked, never simulated
+    ok = mixed.ok
+    assert ok.sum() == 3 and np.all(d["steps_walked"][ok] == 2) and np.all(d["n_steady"][ok] == 1)
+    for k, v in d.items():  # no NaN in any float column of an ok member
+        if v.dtype.kind == "f":
+            assert np.all(np.isfinite(v[ok])), k
+    np.testing.assert_array_equal(d["axis.slope_deg"], MIXED_AXES["slope_deg"])
+    assert np.all(d["speed"][ok] > 0.3) and np.all(d["int_steps"][ok] > 500)
+    assert mixed.status_counts() == {"ok": 3, "fell": 2, "invalid": 1}
+
+
+def test_unassemblable_fourbar_members_are_never_evaluated():
+    """validate's four-bar check masks members; a fake evaluation records what it was given."""
+    seen = []
+
+    class Echo:
+        def spec(self):
+            return {"kind": "echo"}
+
+        def __call__(self, params, state0, config, devices):
+            b3 = np.asarray(params.b3)
+            seen.append(b3)
+            return {"b3": b3, "status": np.zeros(len(b3), np.int8), "status_text": np.array(["ok"] * len(b3))}
+
+    p = default_params()
+    b4 = float(p.b4)
+    b3 = [float(p.b3), b4, 0.9 * float(p.b3), 3.0 * b4]  # ok, b3 = b4, ok, triangle cannot close
+    spec = sweep.SweepSpec.list(p, WalkerConfig(knee="fourbar"), {"b3": b3})
+    res = sweep.run_sweep(spec, Echo(), chunk_size=4, progress=False)
+    d = res.data
+    assert list(d["status"]) == [sweep.OK, sweep.INVALID, sweep.OK, sweep.INVALID]
+    assert str(d["status_text"][1]).startswith(
+        "not assemblable: four-bar cannot assemble at phi = 0: b3 = b4"
+    )
+    assert str(d["status_text"][3]).startswith("not assemblable: four-bar (b1..b4 =")
+    np.testing.assert_array_equal(d["b3"][[0, 2]], [b3[0], b3[2]])
+    assert np.isnan(d["b3"][1]) and np.isnan(d["b3"][3])
+    assert not np.isin([b3[1], b3[3]], np.concatenate(seen)).any()
+
+
+# --- results folders ----------------------------------------------------------------------------------
+
+
+def test_stop_and_resume_gives_an_identical_results_file(mixed, tmp_path):
+    part = sweep.run_sweep(_mixed_spec(), WALK, tmp_path, chunk_size=CHUNK, stop_after=1, progress=False)
+    assert not part.complete and len(part.data["index"]) == CHUNK
+    assert not (tmp_path / sweep.RESULTS_NAME).exists()
+    assert sweep.load_results(tmp_path).complete is False
+    full = sweep.run_sweep(_mixed_spec(), WALK, tmp_path, chunk_size=CHUNK, progress=False)
+    assert full.complete
+    ref = mixed.out / sweep.RESULTS_NAME
+    assert (tmp_path / sweep.RESULTS_NAME).read_bytes() == ref.read_bytes()
+    for k in range(2):
+        name = f"{sweep.CHUNKS_DIR}/chunk_{k:06d}.npz"
+        assert (tmp_path / name).read_bytes() == (mixed.out / name).read_bytes()
+    loaded = sweep.load_results(tmp_path)
+    assert loaded.complete and set(loaded.data) == set(mixed.data)
+    assert not list(tmp_path.rglob(".*tmp*")), "temporary files left behind"
+
+
+def test_mismatched_results_folder_raises_a_clear_error(mixed):
+    other = sweep.SweepSpec.list(default_params(), PIN, dict(MIXED_AXES, slope_deg=[-1.0] * 6))
+    with pytest.raises(sweep.SweepResultsError, match=r"different sweep \(spec\.axes\.slope_deg: stored"):
+        sweep.run_sweep(other, WALK, mixed.out, chunk_size=CHUNK, progress=False)
+    knee = sweep.SweepSpec.list(default_params(), WalkerConfig(knee="fourbar"), MIXED_AXES)
+    with pytest.raises(sweep.SweepResultsError, match=r"spec\.config\.knee: stored \"pin\", requested"):
+        sweep.run_sweep(knee, WALK, mixed.out, chunk_size=CHUNK, progress=False)
+    with pytest.raises(sweep.SweepResultsError, match="chunk_size: stored 4, requested 3"):
+        sweep.run_sweep(_mixed_spec(), WALK, mixed.out, chunk_size=3, progress=False)
+    with pytest.raises(sweep.SweepResultsError, match="evaluation.t_final: stored 1.7, requested 2.0"):
+        sweep.run_sweep(_mixed_spec(), sweep.Walk(t_final=2.0), mixed.out, chunk_size=CHUNK, progress=False)
+
+
+def test_corrupt_results_raise_and_overwrite_starts_again(mixed, tmp_path):
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(mixed.out, out)
+    chunk = out / sweep.CHUNKS_DIR / "chunk_000001.npz"
+    chunk.write_bytes(chunk.read_bytes()[:-100])  # truncated
+    with pytest.raises(sweep.SweepResultsError, match=r"chunk_000001\.npz is corrupt or unreadable"):
+        sweep.run_sweep(_mixed_spec(), WALK, out, chunk_size=CHUNK, progress=False)
+    results = out / sweep.RESULTS_NAME
+    results.write_bytes(b"\0" * 1000)  # garbage
+    with pytest.raises(sweep.SweepResultsError, match=r"results\.npz is corrupt"):
+        sweep.load_results(out)
+    (out / sweep.META_NAME).write_text('{"format": "jaxwalk-sweep", "spec": ')
+    with pytest.raises(sweep.SweepResultsError, match=r"meta\.json is corrupt"):
+        sweep.run_sweep(_mixed_spec(), WALK, out, chunk_size=CHUNK, progress=False)
+    # overwrite: our files are deleted, the sweep restarts (stop_after=0 computes nothing)
+    (out / "notes.txt").write_text("mine")
+    res = sweep.run_sweep(
+        _mixed_spec(), WALK, out, chunk_size=CHUNK, overwrite=True, stop_after=0, progress=False
+    )
+    assert not res.complete and not list((out / sweep.CHUNKS_DIR).iterdir())
+    assert not (out / sweep.RESULTS_NAME).exists() and (out / "notes.txt").read_text() == "mine"
+    meta = json.loads((out / sweep.META_NAME).read_text())
+    assert meta["chunk_size"] == CHUNK and meta["jaxwalk_version"] and "git_revision" in meta
+    assert meta["spec"]["base"] == default_params().to_dict() and meta["evaluation"]["kind"] == "walk"
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "data.csv").write_text("1,2\n")
+    with pytest.raises(sweep.SweepResultsError, match="not a jaxwalk sweep folder"):
+        sweep.run_sweep(_mixed_spec(), WALK, foreign, chunk_size=CHUNK, overwrite=True, progress=False)
+
+
+def test_progress_line_reports_rates_and_eta(capsys):
+    spec = sweep.SweepSpec.list(default_params(), PIN, {"slope_deg": [-1.0, -1.1, -1.2, -1.3, -0.9]})
+    sweep.run_sweep(spec, WALK, chunk_size=CHUNK, stream=sys.stderr)
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("[sweep] 4/5 members   80%") and "first chunk incl. compilation" in err[0]
+    assert err[1].startswith("[sweep] 5/5 members  100%") and "integration steps/s  done" in err[1]
+
+
+# --- sharding ------------------------------------------------------------------------------------------
+
+_SHARDED = textwrap.dedent(
+    """
+    import os, sys
+    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+    import jax
+    jax.config.update("jax_compilation_cache_dir", sys.argv[2])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+    import numpy as np
+    from jaxwalk import sweep
+    sys.path.insert(0, "tests")
+    from test_sweep import CHUNK, WALK, _mixed_spec
+    assert len(jax.local_devices()) == 2, jax.local_devices()
+    res = sweep.run_sweep(_mixed_spec(), WALK, chunk_size=CHUNK, progress=False)
+    assert res.meta["device"].startswith("cpu: 2 x"), res.meta["device"]
+    np.savez(sys.argv[1], **{k: v for k, v in res.data.items() if v.dtype.kind != "U"})
+    """
+)
+
+
+def test_sharded_sweep_equals_unsharded(mixed, tmp_path):
+    """Two forced host devices (a subprocess: XLA_FLAGS must be set before jax starts)."""
+    out = tmp_path / "sharded.npz"
+    cache = os.environ.get("JAX_COMPILATION_CACHE_DIR", str(REPO_ROOT / ".jax_cache"))
+    env = dict(os.environ, PYTHONPATH=str(REPO_ROOT))
+    run = subprocess.run(
+        [sys.executable, "-c", _SHARDED, str(out), cache],
+        cwd=REPO_ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    sharded = dict(np.load(out))
+    assert set(sharded) == {k for k, v in mixed.data.items() if v.dtype.kind != "U"}
+    for i, status in enumerate(EXPECTED_STATUS):
+        want = {k: mixed.data[k][i] for k in sharded}
+        if status == sweep.INVALID:  # masked: NaN where the unsharded run has NaN
+            for k, v in want.items():
+                np.testing.assert_array_equal(sharded[k][i], v, err_msg=f"member {i}: {k}")
+        else:
+            assert_same_member(sharded, want, i, fell=status == sweep.FELL)
