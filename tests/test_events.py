@@ -17,7 +17,8 @@ RAMP = 0.02  # [s] load ramps (several samples long)
 
 def _signals(n_steps=4):
     """Foot f is loaded on [k P, (k + 1) P + OVERLAP) for its steps k (alternating), with linear ramps
-    of RAMP seconds at both ends; the swing knee angle is a half sine that returns to 0 at KNEE_STRIKE_PHASE."""
+    of RAMP seconds at both ends; the swing knee angle is a half sine that returns to 0 at
+    KNEE_STRIKE_PHASE."""
     t = np.arange(0.0, T0 + n_steps * PERIOD + 1e-9, DT) + 0.0003  # off-grid events
     fn = np.zeros((len(t), 2))
     q = np.zeros((len(t), 6))
