@@ -480,6 +480,8 @@ class Walk:
         out_dt: output interval [s] (the descriptors' time resolution).
         segment_s: longest simulated time per compiled call [s] (bounds device memory).
         last: steps in the steady-state window.
+        min_step_s: a heel strike counts as a step only this long after the previous one [s] (see
+            :func:`count_steps`).
     """
 
     t_final: float | None = None
@@ -487,6 +489,7 @@ class Walk:
     out_dt: float = 0.01
     segment_s: float = 10.0
     last: int = 4
+    min_step_s: float = 0.2
 
     def __post_init__(self):
         if self.t_final is None and self.steps is None:
@@ -549,6 +552,26 @@ def _cut_at_fall(traj) -> tuple[SimpleNamespace, int | None]:
     return SimpleNamespace(**{k: getattr(traj, k)[:n] for k in _WALK_FIELDS}), n - 1
 
 
+def count_steps(strikes, feet, stance0: int, min_step_s: float) -> int:
+    """Steps walked from t = 0 (right after a heel strike of foot ``stance0``), from heel strike events.
+
+    A strike ends a step when it is by the other foot than the current stance foot and at least
+    ``min_step_s`` [s] after the current step began. Strikes closer than that (the feet touching down
+    alternately within milliseconds as a stumbling walker falls) and the stance foot bouncing are not
+    steps; ``events.heel_strikes`` reports both.
+
+    Args:
+        strikes: heel strike times [s]; feet: their feet (0 / 1), as from ``events.heel_strikes``.
+        stance0: the stance foot at t = 0.
+        min_step_s: shortest step [s].
+    """
+    n, t0, stance = 0, 0.0, stance0
+    for ts, f in zip(strikes, feet, strict=True):
+        if f != stance and ts - t0 >= min_step_s:
+            n, t0, stance = n + 1, float(ts), int(f)
+    return n
+
+
 def summarize_walk(traj, params: WalkerParams, walk: Walk) -> dict:
     """Per-member outputs of :class:`Walk` from an unbatched trajectory (host side).
 
@@ -558,9 +581,9 @@ def summarize_walk(traj, params: WalkerParams, walk: Walk) -> dict:
         walk: the evaluation (``steps``, ``last``).
     Returns:
         dict: ``status``, ``status_text``, ``sim_status`` (simulator status bits at the end),
-        ``steps_walked`` (heel strikes before any fall, the start counting as one: a complete step ends
-        at each), ``stable`` (bool), ``t_end`` (time of the fall, else the horizon) [s], ``distance``
-        (hip advance along the slope up to t_end) [m], ``int_steps`` / ``int_rejected`` (accepted /
+        ``steps_walked`` (steps completed before any fall, see :func:`count_steps`), ``stable``
+        (bool), ``t_end`` (time of the fall, else the horizon) [s], ``distance`` (hip advance along
+        the slope up to t_end) [m], ``int_steps`` / ``int_rejected`` (accepted /
         rejected integration steps), ``q_end``, ``qd_end`` (6,) (the final, or frozen, state),
         ``n_steady`` (steps averaged), and ``<descriptor>`` / ``<descriptor>_std`` for each of
         :data:`jaxwalk.gait.DESCRIPTORS` (units there; NaN only when ``n_steady == 0`` or the
@@ -569,8 +592,10 @@ def summarize_walk(traj, params: WalkerParams, walk: Walk) -> dict:
     bits = int(np.asarray(traj.status)[-1])
     cut, i_fall = _cut_at_fall(traj)
     t = np.asarray(cut.t)
-    _, foot = events.heel_strikes(cut)
-    steps_walked = 0 if len(foot) == 0 else 1 + int(np.sum(foot[1:] != foot[:-1]))
+    strikes, foot = events.heel_strikes(cut)
+    fn0 = np.asarray(cut.grf)[0, :, 1]
+    stance0 = int(np.argmax(fn0)) if np.max(fn0) > events.CONTACT_THRESHOLD else 0
+    steps_walked = count_steps(strikes, foot, stance0, walk.min_step_s)
     weight = float((params.M + 2.0 * (params.m_f + params.m_t)) * params.g)
     desc = gait.step_descriptors(cut, weight)
     n_complete = len(desc["period"])

@@ -173,6 +173,15 @@ def test_vmapped_sweep_equals_a_loop_of_single_calls(mixed):
         np.testing.assert_allclose(traj["q"][row], single["q"], atol=IMPACT_TOL, rtol=0)
 
 
+def test_count_steps_skips_chatter_and_stance_bounces():
+    # a stance bounce at 0.0, two steps, then two feet chattering 20 ms apart as the walker falls
+    strikes = [0.0, 0.75, 1.49, 2.0, 2.02, 2.04]
+    feet = [0, 1, 0, 1, 0, 1]
+    assert sweep.count_steps(strikes, feet, stance0=0, min_step_s=0.2) == 3
+    assert sweep.count_steps([], [], stance0=0, min_step_s=0.2) == 0
+    assert sweep.count_steps([0.7], [0], stance0=0, min_step_s=0.2) == 0  # the stance foot again
+
+
 def test_failing_members_get_their_status_and_do_not_poison_the_others(mixed):
     d = mixed.data
     assert mixed.complete and list(d["index"]) == list(range(6))
@@ -417,3 +426,88 @@ def test_example_sweep_file_describes_a_slope_sweep():
     spec, walk = cli_sweep.build_sweep(cli_sweep.load_config(args))
     assert spec.shape == (9,) and spec.config.knee == "pin" and walk.steps == 20 and walk.horizon == 16.0
     np.testing.assert_allclose(spec.axes["slope_deg"], np.linspace(-0.4, -2.0, 9))
+
+
+# --- basin of attraction and knee design maps ------------------------------------------------------------
+
+
+def test_basin_of_attraction_grid_of_state_offsets(mixed, tmp_path):
+    from jaxwalk import basin
+
+    offsets = {"qd[4]": [0.0, -6.0], "q[4]": [0.0, 0.05]}
+    walk = sweep.Walk(t_final=T_FINAL, steps=2)  # same samples as WALK: the same compiled function
+    res = basin.basin_of_attraction(
+        default_params(), PIN, offsets, walk=walk, chunk_size=CHUNK, progress=False
+    )
+    assert res.spec.shape == (2, 2)
+    got = basin.offsets_of(res)
+    np.testing.assert_allclose(got["qd[4]"], offsets["qd[4]"], atol=1e-15)
+    np.testing.assert_allclose(got["q[4]"], offsets["q[4]"], atol=1e-15)
+    stable, steps = res.grid("stable"), res.grid("steps_walked")
+    # the unperturbed state is mixed's member 0 (same parameters): same walk
+    assert stable[0, 0] and steps[0, 0] == mixed.data["steps_walked"][0]
+    np.testing.assert_allclose(res.grid("q_end")[0, 0], mixed.data["q_end"][0], atol=IMPACT_TOL, rtol=0)
+    # the swing femur 6 rad/s slower: the swing knee hyperextends in the first step
+    assert not stable[1, 0] and steps[1, 0] == 0
+    assert str(res.grid("status_text")[1, 0]).startswith("fell at step 1 (knee angle left")
+    fig_path = tmp_path / "basin.png"
+    basin.plot_basin(res, fig_path)
+    data = fig_path.read_bytes()
+    assert data.startswith(PNG_MAGIC) and len(data) < 150_000
+    assert basin.state_label("qd[2]") == "d theta_1f/dt [rad/s]"
+    with pytest.raises(ValueError, match="basin offsets are state entries"):
+        basin.basin_spec(default_params(), PIN, {"slope": [0.0]})
+
+
+def test_design_map_links_keep_the_size_and_mask_unassemblable_geometries(tmp_path):
+    """Geometry of the slice, masking by reason and the plot, with a fake evaluation (no simulation)."""
+    from jaxwalk import design_map as dm
+    from jaxwalk.presets import TABLE_I, TABLE_I_SCALE
+
+    r34, r12 = dm.table_i_ratios()
+    links = dm.fourbar_links(r34, r12)
+    for k, v in TABLE_I.items():
+        assert float(links[k]) == pytest.approx(TABLE_I_SCALE * v, rel=1e-14)
+    grid = dm.fourbar_links(np.array([0.3, 2.0]), np.array([0.7, 1.4]))
+    total = sum(grid.values())
+    np.testing.assert_allclose(total, dm.table_i_size()[0], rtol=1e-15)
+    np.testing.assert_allclose(grid["b3"] / grid["b4"], [0.3, 2.0], rtol=1e-14)
+
+    class Metrics:
+        def spec(self):
+            return {"kind": "metrics"}
+
+        def __call__(self, params, state0, config, devices):
+            n = len(np.asarray(params.b1))
+            ratio = np.asarray(params.b1) / np.asarray(params.b2)
+            cols = {name: ratio for name, _ in dm.MAP_METRICS}
+            return dict(cols, status=np.zeros(n, np.int8), status_text=np.array(["ok"] * n))
+
+    res = sweep.run_sweep(
+        dm.design_map_spec([0.43, 0.8, 1.0], [0.5, 0.95]), Metrics(), chunk_size=8, progress=False
+    )
+    status, text = res.grid("status"), res.grid("status_text")
+    assert (status == sweep.INVALID).tolist() == [[True, False], [True, False], [True, True]]
+    assert dm.reason_category(str(text[0, 0])) == 2 and "P2P4 < |b1 - b2|" in str(text[0, 0])
+    assert dm.reason_category(str(text[2, 1])) == 0 and "b3 = b4" in str(text[2, 1])
+    np.testing.assert_allclose(res.grid("speed")[:2, 1], 0.95, rtol=1e-14)
+    got34, got12 = dm.design_map_axes(res)
+    np.testing.assert_allclose(got34, [0.43, 0.8, 1.0], rtol=1e-14)
+    np.testing.assert_allclose(got12, [0.5, 0.95], rtol=1e-14)
+    path = tmp_path / "map.png"
+    dm.plot_design_map(res, path)
+    assert path.read_bytes().startswith(PNG_MAGIC)
+
+
+@pytest.mark.slow
+def test_knee_design_map_walks_the_assemblable_geometries():
+    """A real 2 x 2 four-bar map (one four-bar compilation, 40-120 s): two cells cannot assemble."""
+    from jaxwalk import design_map as dm
+
+    walk = sweep.Walk(t_final=0.3)
+    res = dm.knee_design_map([0.43, 0.8], [0.5, 0.95], walk=walk, chunk_size=4, progress=False)
+    status = res.grid("status")
+    assert status[0, 0] == sweep.INVALID and status[1, 0] == sweep.INVALID
+    assert status[0, 1] == sweep.INCOMPLETE and status[1, 1] == sweep.INCOMPLETE  # no step in 0.3 s
+    assert np.all(np.isfinite(res.grid("q_end")[:, 1])) and np.all(res.grid("int_steps")[:, 1] > 10)
+    assert np.all(res.grid("sim_status")[:, 1] == 0)
