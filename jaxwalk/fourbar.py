@@ -27,8 +27,10 @@ is the JK tibia, so at phi = 0 the two legs are identical. :func:`leg_lengths_4b
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -134,7 +136,83 @@ def icr(phi, p: WalkerParams):
     return _line_intersection(pts["P1"], pts["P2"], pts["P3"], pts["P4"])
 
 
-def knee_map(theta_f, theta_k, p: WalkerParams, knee: str):
+def knee_curve(phi, p: WalkerParams):
+    """The four-bar's effect on the leg as three functions of phi, from the linkage (eqs. 4-9).
+
+    Returns:
+        (..., 3): ``theta_t_rel`` [rad] and the femur-frame vector (x, y) [m] from the femur's knee
+        point K_f to the tibia's knee point K_t (both zero at phi = 0).
+    """
+    rel = theta_t_rel(phi, p)
+    c0 = icr(0.0, p)
+    local = (points(phi, p)["P1"] - c0) + rot(rel, c0 - points(0.0, p)["P1"])
+    return jnp.concatenate([rel[..., None], local], axis=-1)
+
+
+# Chebyshev series of knee_curve on the assembly range: the knee map of the dynamics. The linkage is
+# analytic in phi wherever it assembles, so the series converges geometrically: with 64 terms it
+# matches the linkage to ~1e-14 (values), ~6e-13 (first) and ~5e-9 (third derivative, of ~3) on the
+# Table I knee and with b3 scaled by 0.5..1.3 (tests/test_fourbar.py); check_assembly rejects a
+# geometry whose series has not converged (a linkage too close to its assembly limits). The
+# coefficients are a fixed linear map of the linkage at the 64 Chebyshev nodes, so they stay
+# differentiable in b1..b4, theta_bf, while derivatives in phi (mass matrix, velocity terms, Newton
+# Jacobians) differentiate a cosine series instead of three levels of atan2 / acos geometry: the
+# compiled four-bar acceleration shrinks from 2.7x to 1.45x the pin's (optimized HLO lines).
+SERIES_TERMS = 64
+_SERIES_LO, _SERIES_HI = (math.radians(a) for a in PHI_RANGE_DEG)
+_SERIES_THETA = np.pi * (np.arange(SERIES_TERMS) + 0.5) / SERIES_TERMS  # Chebyshev nodes (first kind)
+_SERIES_NODES = _SERIES_LO + 0.5 * (np.cos(_SERIES_THETA) + 1.0) * (_SERIES_HI - _SERIES_LO)
+_SERIES_DCT = 2.0 / SERIES_TERMS * np.cos(np.outer(np.arange(SERIES_TERMS), _SERIES_THETA))
+_SERIES_DCT[0] *= 0.5
+_SERIES_K = np.arange(SERIES_TERMS, dtype=float)
+SERIES_TAIL_TOL = 1e-12  # largest allowed |coefficient| among the last four (convergence check)
+_SERIES_EDGE = 1e-9  # the series argument stays this far inside [-1, 1] (arccos' derivative is singular)
+
+
+def knee_series(p: WalkerParams):
+    """Chebyshev coefficients (SERIES_TERMS, 3) of :func:`knee_curve` on phi in PHI_RANGE_DEG."""
+    return jnp.asarray(_SERIES_DCT) @ knee_curve(jnp.asarray(_SERIES_NODES), p)
+
+
+def knee_curve_series(phi, coeffs):
+    """:func:`knee_curve` from its Chebyshev coefficients (``phi`` scalar or (n,)) (..., 3)."""
+    s = (2.0 * phi - (_SERIES_LO + _SERIES_HI)) / (_SERIES_HI - _SERIES_LO)
+    t = jnp.arccos(jnp.clip(s, -1.0 + _SERIES_EDGE, 1.0 - _SERIES_EDGE))
+    return jnp.cos(t[..., None] * _SERIES_K) @ coeffs
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class SeriesParams(WalkerParams):
+    """:class:`~jaxwalk.params.WalkerParams` carrying the four-bar's Chebyshev coefficients.
+
+    Made by :func:`with_knee_series` once at the entry of a simulation, so that the series is
+    computed once per call instead of once per kinematics evaluation (it halves the four-bar's
+    compiled acceleration). ``replace`` recomputes the coefficients, so they never go stale.
+    """
+
+    knee_coeffs: jax.Array = None
+
+    def replace(self, **changes) -> SeriesParams:
+        return with_knee_series(WalkerParams.replace(plain_params(self), **changes))
+
+
+def plain_params(p: WalkerParams) -> WalkerParams:
+    """The :class:`WalkerParams` part of ``p`` (drops derived coefficients)."""
+    if type(p) is WalkerParams:
+        return p
+    names = [f.name for f in dataclasses.fields(WalkerParams)]
+    return WalkerParams(**{n: getattr(p, n) for n in names})
+
+
+def with_knee_series(p: WalkerParams) -> SeriesParams:
+    """``p`` with :func:`knee_series` attached (traceable; recomputed from ``p``'s links)."""
+    base = plain_params(p)
+    names = [f.name for f in dataclasses.fields(WalkerParams)]
+    return SeriesParams(**{n: getattr(base, n) for n in names}, knee_coeffs=knee_series(base))
+
+
+def knee_map(theta_f, theta_k, p: WalkerParams, knee: str, exact: bool = False):
     """Tibia angle and knee offset for either knee, the single interface downstream code uses.
 
     Args:
@@ -142,6 +220,9 @@ def knee_map(theta_f, theta_k, p: WalkerParams, knee: str):
         theta_k: kneecap angle [rad] (JK: theta_f - theta_t, eq. 2; 4B: phi, eq. 3).
         p: parameters.
         knee: static ``"pin"`` or ``"fourbar"``.
+        exact: static; four-bar only: evaluate the linkage itself instead of its Chebyshev series
+            (:func:`knee_series`, equal to ~1e-14 on the assembly range; the dynamics use the series).
+            Outside PHI_RANGE_DEG only ``exact`` is meaningful (simulations flag the knee there).
     Returns:
         (theta_t [rad], dk [m] shape (..., 2)): dk is the world vector from the femur's knee point
         K_f = hip + L_f e(theta_f) to the tibia's knee point K_t (zero for the pin knee and at phi = 0).
@@ -151,12 +232,12 @@ def knee_map(theta_f, theta_k, p: WalkerParams, knee: str):
         return theta_t, jnp.zeros(jnp.shape(theta_t) + (2,))
     if knee != "fourbar":
         raise ValueError(f"knee must be 'pin' or 'fourbar', got {knee!r}")
-    rel = theta_t_rel(theta_k, p)
-    c0 = icr(0.0, p)
-    p1 = points(theta_k, p)["P1"]
-    p1_0 = points(0.0, p)["P1"]
-    local = (p1 - c0) + rot(rel, c0 - p1_0)
-    return theta_f + rel, rot(theta_f, local)
+    if exact:
+        g = knee_curve(theta_k, p)
+    else:
+        coeffs = getattr(p, "knee_coeffs", None)
+        g = knee_curve_series(theta_k, knee_series(p) if coeffs is None else coeffs)
+    return theta_f + g[..., 0], rot(theta_f, g[..., 1:])
 
 
 def leg_lengths_4b(p: WalkerParams) -> dict:
@@ -203,3 +284,10 @@ def check_assembly(p: WalkerParams, phi_range_deg=PHI_RANGE_DEG, n: int = 1401) 
                 f"four-bar (b1..b4 = {b1:.5g}, {b2:.5g}, {b3:.5g}, {b4:.5g} m) cannot assemble at "
                 f"phi = {at:.1f} deg: {what}"
             )
+    tail = float(np.max(np.abs(np.asarray(knee_series(p))[-4:])))
+    if not tail <= SERIES_TAIL_TOL:
+        raise ValueError(
+            f"four-bar (b1..b4 = {b1:.5g}, {b2:.5g}, {b3:.5g}, {b4:.5g} m) is too close to its assembly "
+            f"limits over phi in {phi_range_deg} deg: the knee map's Chebyshev series does not converge "
+            f"(tail coefficient {tail:.1e} > {SERIES_TAIL_TOL:.0e})"
+        )

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxwalk import contact
+from jaxwalk.fourbar import with_knee_series
 from jaxwalk.integrator import RADAU_B, newton_lu, radau_step
 from jaxwalk.kinematics import lowest_points
 from jaxwalk.params import WalkerConfig, WalkerParams
@@ -119,6 +120,13 @@ class Trajectory:
     def total_energy(self):
         """Mechanical + stored elastic + dissipated energy [J] (constant up to integration error)."""
         return self.kinetic + self.potential + self.elastic_knee + self.elastic_ground + self.dissipated
+
+
+def prepare(p: WalkerParams, config: WalkerConfig) -> WalkerParams:
+    """Derived quantities computed once per simulation: the four-bar's Chebyshev series."""
+    if config.knee == "fourbar" and getattr(p, "knee_coeffs", None) is None:
+        return with_knee_series(p)
+    return p
 
 
 def _status_of(q, qd, err, p: WalkerParams, config: WalkerConfig):
@@ -326,6 +334,7 @@ def simulate_steps(
     if save_every % config.jac_every:
         raise ValueError("save_every must be a multiple of config.jac_every")
     n_blocks = save_every // config.jac_every
+    params = prepare(params, config)
 
     def out_step(st: State, _):
         def blk(carry, _):
@@ -358,6 +367,7 @@ def simulate_adaptive(
         :class:`Trajectory` with ``n_out + 1`` samples; a member that failed keeps its last good
         state and its sample times continue on the output grid.
     """
+    params = prepare(params, config)
     state0 = _with_stage_guess(params, config, state0)
     t0 = state0.t
 

@@ -34,7 +34,8 @@ def test_mass_matrix_symmetric_positive_definite_and_kinetic_energy(knee):
     p = default_params()
     rng = np.random.default_rng(0)
     for _ in range(3):
-        q = jnp.asarray(rng.uniform(-0.5, 0.5, 6))
+        # knee angles inside the four-bar's working range [-20, 120] deg (where the model is defined)
+        q = jnp.asarray(rng.uniform(-0.5, 0.5, 6)).at[jnp.array([3, 5])].set(rng.uniform(-0.3, 1.0, 2))
         qd = jnp.asarray(rng.normal(size=6))
         M, _, _ = dynamics.mass_matrix_terms(q, qd, p, knee)
         np.testing.assert_allclose(M, M.T, atol=1e-14)

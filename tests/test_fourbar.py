@@ -247,3 +247,53 @@ def test_check_assembly_rejects_equal_b3_b4(p):
 
 def test_check_assembly_accepts_table_i(p):
     fourbar.check_assembly(p)
+
+
+# --- the Chebyshev series of the knee map (what the dynamics evaluate) ---------------------------
+
+SERIES_TOL = (1e-12, 1e-11, 1e-8)  # value, first and third phi-derivative, on the walking range
+
+
+@pytest.mark.parametrize("scale_b3", [1.0, 0.8, 1.3])
+def test_knee_series_equals_the_linkage_with_derivatives(scale_b3):
+    p = presets.default_params()
+    p = p.replace(b3=float(p.b3) * scale_b3)
+    p = p.replace(theta_bt=float(fourbar.derive_theta_bt(p)))
+    fourbar.check_assembly(p)
+    phi = jnp.deg2rad(jnp.linspace(-10.0, 110.0, 241))
+    coeffs = fourbar.knee_series(p)
+
+    def series(x):
+        return fourbar.knee_curve_series(x, coeffs)
+
+    def exact(x):
+        return fourbar.knee_curve(x, p)
+
+    for order, tol in zip((0, 1, 3), SERIES_TOL, strict=True):
+        fs, fe = series, exact
+        for _ in range(order):
+            fs, fe = jax.jacfwd(fs), jax.jacfwd(fe)
+        err = jnp.max(jnp.abs(jax.vmap(fs)(phi) - jax.vmap(fe)(phi)))
+        assert float(err) <= tol, (order, float(err))
+    # the knee map built from it: equal to the exact map, and differentiable in the links
+    for knee_args in ((0.3, 0.4), (-0.1, 1.2)):
+        a = fourbar.knee_map(*knee_args, p, "fourbar")
+        b = fourbar.knee_map(*knee_args, p, "fourbar", exact=True)
+        np.testing.assert_allclose(a[0], b[0], atol=1e-12)
+        np.testing.assert_allclose(a[1], b[1], atol=1e-12)
+
+    def tibia(b1, exact):
+        q = p.replace(b1=b1)
+        return fourbar.knee_map(0.2, 0.7, q, "fourbar", exact=exact)[0]
+
+    ga = jax.grad(tibia)(p.b1, False)
+    gb = jax.grad(tibia)(p.b1, True)
+    np.testing.assert_allclose(ga, gb, rtol=1e-9)
+
+
+def test_series_params_replace_recomputes_the_coefficients():
+    p = fourbar.with_knee_series(presets.default_params())
+    q = p.replace(b1=float(p.b1) * 1.05)
+    assert isinstance(q, fourbar.SeriesParams)
+    np.testing.assert_allclose(q.knee_coeffs, fourbar.knee_series(fourbar.plain_params(q)), atol=0)
+    assert float(jnp.max(jnp.abs(q.knee_coeffs - p.knee_coeffs))) > 1e-6
