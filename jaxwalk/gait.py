@@ -1,8 +1,10 @@
 """Gait descriptors per step and over the steady state (paper Fig. 7), from a trajectory (host side).
 
 A *step* runs from one heel strike to the next (:func:`jaxwalk.events.heel_strikes`); its stance foot
-is the one that struck at its start, the swing foot the other. Every descriptor is computed from the
-output samples (times interpolated linearly where stated), so its resolution is the output interval.
+is the one that struck at its start, the swing foot the other. Only complete forward steps count (the
+hip advanced), so a fallen run's descriptors cover the steps before the fall and are never NaN.
+Every descriptor is computed from the output samples (times interpolated linearly where stated), so
+its resolution is the output interval.
 
 Definitions (units SI):
 
@@ -16,13 +18,15 @@ Definitions (units SI):
   periodic passive gait it equals sin|slope| (the energy released by the descent).
 - ``clearance``: the smallest height of the swing foot's lowest point while it passes the stance foot,
   i.e. while its contact point is within a quarter of the step length of the stance foot's contact
-  point along the slope [m] (excludes lift-off and touch-down, where the height is ~0 by definition).
+  point along the slope [m] (excludes lift-off and touch-down, where the height is ~0 by definition;
+  over the whole step if the feet never pass each other, e.g. a stumble).
 - ``grf_raw``: largest normal force of the stance foot during the step, over all integration stages
   (``Trajectory.grf_max``) [N]: the heel-strike impact, which grows without bound as the contact
   stiffens.
 - ``grf_loading``: largest sampled normal force of the stance foot after the end of the impact
-  compression (the first sample after the strike at which the foot's material normal velocity is >= 0)
-  [N]: the compliant model's counterpart of the rigid model's post-impact normal force.
+  compression (the first sample after the strike at which the foot's material normal velocity is >= 0;
+  the whole step if there is none) [N]: the compliant model's counterpart of the rigid model's
+  post-impact normal force.
 - ``elastic``: time-mean of the elastic energy stored in both kneecaps over the step [J].
 - ``double_stance``: fraction of the step with both feet loaded (normal force above the events
   threshold) [-].
@@ -90,18 +94,20 @@ def step_descriptors(traj, weight: float, threshold: float = CONTACT_THRESHOLD) 
         length = x_b - x_a
         hip = _interp(t, q[:, 0], b) - _interp(t, q[:, 0], a)
         damped = _interp(t, diss, b) - _interp(t, diss, a)
+        if hip <= 0.0:  # not a forward step (a stumble before a fall): no descriptors
+            continue
         near = inside & (np.abs(cp[:, s, 0] - cp[:, f, 0]) <= 0.25 * abs(length))
-        clearance = float(cp[near, s, 1].min()) if near.any() else np.nan
+        clearance = float(cp[near if near.any() else inside, s, 1].min())
         idx = np.nonzero(inside)[0]
         up = np.nonzero(cv[idx, f, 1] >= 0.0)[0]
-        loading = float(fn[idx[up[0] :], f].max()) if len(up) else np.nan
+        loading = float(fn[idx[up[0] if len(up) else 0 :], f].max())
         loaded = inside & (fn[:, f] > threshold)
         dt = np.gradient(t)
         out["period"].append(period)
         out["length"].append(length)
         out["speed"].append(hip / period)
         out["damped"].append(damped)
-        out["cot"].append(damped / (weight * hip) if hip > 0 else np.nan)
+        out["cot"].append(damped / (weight * hip))
         out["clearance"].append(clearance)
         out["grf_raw"].append(float(fmax[idx, f].max()))
         out["grf_loading"].append(loading)

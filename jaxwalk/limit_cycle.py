@@ -52,16 +52,31 @@ def floquet_multipliers(jacobian, n_trivial: int = 0):
     return ev[: ev.shape[0] - n_trivial] if n_trivial else ev
 
 
-def find_fixed_point(step_map, x0, params, *, iters: int = 30, tol: float = 1e-12, n_trivial: int = 0):
+def _value_and_jacfwd(f, x):
+    """(df/dx, f(x)) from one forward-mode pass (the value rides along as jacfwd's aux output)."""
+
+    def both(z):
+        y = f(z)
+        return y, y
+
+    return jax.jacfwd(both, has_aux=True)(x)
+
+
+def find_fixed_point(
+    step_map, x0, params, *, iters: int = 30, tol: float = 1e-12, n_trivial: int = 0, jacobian: bool = True
+):
     """Newton's method for ``P(x, params) = x``, differentiable in ``params`` (IFT).
 
     Args:
         step_map: pure function ``(x, params) -> x_next`` (jittable).
         x0: initial guess (n,).
         params: any pytree the map depends on (differentiated through the implicit function theorem).
-        iters: Newton budget (a fixed-count loop that becomes a no-op after convergence).
-        tol: residual below which Newton stops updating and the result counts as converged.
+        iters: Newton budget (the loop stops early once the residual is below ``tol``).
+        tol: residual ``max |P(x) - x|`` below which Newton stops and the result counts as converged.
         n_trivial: number of trivial (zero) multipliers to drop.
+        jacobian: static; compute ``dP/dx`` and the multipliers at the fixed point. Off, they are NaN
+            and differentiating the result costs first derivatives of the map only (the multipliers'
+            derivatives need second ones).
     Returns:
         :class:`FixedPoint`. Never raises inside traced code: check ``converged``.
     """
@@ -70,27 +85,36 @@ def find_fixed_point(step_map, x0, params, *, iters: int = 30, tol: float = 1e-1
         return step_map(x, params) - x
 
     def solve(f, x_init):
-        def body(x, _):
-            r = f(x)
-            jac = jax.jacfwd(f)(x)
-            dx = jnp.linalg.solve(jac, r)
-            done = jnp.max(jnp.abs(r)) <= tol
-            bad = ~jnp.all(jnp.isfinite(dx))
-            return jnp.where(done | bad, x, x - dx), None
+        # Newton with an early exit (a while_loop: ``solve`` is never differentiated, custom_root
+        # differentiates the root instead); the Jacobian is only built while the residual is too big
+        def cond(carry):
+            i, _, rnorm = carry
+            return (i < iters) & (rnorm > tol)
 
-        x, _ = jax.lax.scan(body, x_init, None, length=iters)
+        def finite_norm(r):  # a non-finite residual stops the loop (the result is flagged unconverged)
+            n = jnp.max(jnp.abs(r))
+            return jnp.where(jnp.isfinite(n), n, 0.0)
+
+        def body(carry):
+            i, x, _ = carry
+            jac, r = _value_and_jacfwd(f, x)
+            dx = jnp.linalg.solve(jac, r)
+            x_new = jnp.where(jnp.all(jnp.isfinite(dx)), x - dx, x)
+            return i + 1, x_new, finite_norm(f(x_new))
+
+        _, x, _ = jax.lax.while_loop(cond, body, (0, x_init, finite_norm(f(x_init))))
         return x
 
     def tangent_solve(g, y):
         return jnp.linalg.solve(jax.jacfwd(g)(y), y)
 
     x = jax.lax.custom_root(residual, jnp.asarray(x0), solve, tangent_solve)
-    jac = jax.jacfwd(lambda z: step_map(z, params))(x)
-    res = jnp.max(jnp.abs(step_map(x, params) - x))
-    return FixedPoint(
-        x=x,
-        residual=res,
-        converged=res <= tol,
-        jacobian=jac,
-        multipliers=floquet_multipliers(jac, n_trivial),
-    )
+    if jacobian:
+        jac, x_next = _value_and_jacfwd(lambda z: step_map(z, params), x)
+        lam = floquet_multipliers(jac, n_trivial)
+    else:
+        x_next = step_map(x, params)
+        jac = jnp.full((x.shape[0],) * 2, jnp.nan)
+        lam = jnp.full(x.shape[0] - n_trivial, jnp.nan, dtype=jnp.complex128)
+    res = jnp.max(jnp.abs(x_next - x))
+    return FixedPoint(x=x, residual=res, converged=res <= tol, jacobian=jac, multipliers=lam)

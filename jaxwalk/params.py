@@ -99,6 +99,10 @@ class WalkerParams:
         """Return a copy with some fields replaced (floats are converted to float64 arrays)."""
         return dataclasses.replace(self, **{k: as_leaf(v) for k, v in changes.items()})
 
+    def weight(self):
+        """Total weight of the walker [N]: ``(M + 2 (m_f + m_t)) g`` (the four-bar links are massless)."""
+        return (self.M + 2.0 * (self.m_f + self.m_t)) * self.g
+
     def to_dict(self) -> dict:
         """Host-side dict of plain floats / lists (for JSON side files)."""
         return {f.name: np.asarray(getattr(self, f.name)).tolist() for f in dataclasses.fields(self)}

@@ -17,17 +17,20 @@ Newton on the length of one extra Radau step, and relabels the legs.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 
-from jaxwalk.integrator import newton_lu, radau_step
+from jaxwalk.integrator import newton_lu
 from jaxwalk.kinematics import lowest_points
 from jaxwalk.params import WalkerConfig, WalkerParams
-from jaxwalk.simulate import make_state, simulate_steps
+from jaxwalk.simulate import State, _advance, make_state, prepare, simulate_steps
 from jaxwalk.walker import acceleration, stiff_jacobian
 
 N_REDUCED = 10
 SAVE_EVERY = 10  # integration steps per sample searched for the touchdown
+N_SAMPLES = 900  # samples searched: 0.9 s at dt = 1e-4 (default steps take 0.72-0.76 s)
 T_MIN = 0.3  # [s] the swing foot leaves the ground and flexes first: ignore earlier crossings
 EVENT_NEWTON = 6  # Newton iterations on the sub-step length locating the touchdown
 _SWAP = jnp.array([0, 1, 4, 5, 2, 3])
@@ -53,46 +56,79 @@ def reduce(q, qd):
     return jnp.concatenate([q[2:], qd])
 
 
-def step_map(x, p: WalkerParams, config: WalkerConfig, n_samples: int = 1000):
-    """Touchdown to next touchdown, legs relabelled: x -> P(x), and the step period [s].
+def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAMPLES) -> dict:
+    """One step on the touchdown section: ``x`` -> the next touchdown, legs relabelled.
 
     Args:
         x: reduced section state (10,).
         p: parameters (``p.dt`` is the fixed step).
         config: static configuration.
-        n_samples: static; the longest step searched is n_samples * SAVE_EVERY * p.dt (1 s at the
+        n_samples: static; the longest step searched is n_samples * SAVE_EVERY * p.dt (0.9 s at the
             default dt = 1e-4).
     Returns:
-        (P(x) (10,), period [s]). If no touchdown happens within the horizon the result is NaN
-        (callers flag it; :func:`jaxwalk.limit_cycle.find_fixed_point` then reports non-convergence).
+        dict: ``x_next`` (10,) = P(x); ``period`` [s]; ``dissipated`` [J] energy dissipated during the
+        step; ``advance`` [m] hip displacement along the slope; ``found`` (a touchdown happened in the
+        horizon); ``status`` (integrator status bits, :mod:`jaxwalk.simulate`). If no touchdown is
+        found, ``x_next`` is NaN (callers flag it; :func:`jaxwalk.limit_cycle.find_fixed_point` then
+        reports non-convergence).
+
+    The touchdown time inside the bracketing sample interval is the root of the swing foot's height
+    after one extra Radau step of length tau, found by ``jax.lax.custom_root`` so that derivatives of
+    the map (Floquet multipliers, implicit gradients) need first derivatives of the step only.
     """
     knee = config.knee
+    p = prepare(p, config)
     q, qd = full_state(x, p, knee)
     traj = simulate_steps(p, make_state(q, qd), config, n_samples, SAVE_EVERY)
     y = traj.contact_pos[:, 1, 1]
     cross = (traj.t[:-1] > T_MIN) & (y[:-1] > 0) & (y[1:] <= 0)
     found = jnp.any(cross)
     k = jnp.argmax(cross)
-    qk, qdk, tk = traj.q[k], traj.qd[k], traj.t[k]
+    st = State(
+        t=traj.t[k],
+        q=traj.q[k],
+        qd=traj.qd[k],
+        dissipated=traj.dissipated[k],
+        a=jnp.zeros((2, 6)),
+        status=traj.status[k],
+    )
     acc = lambda a, b: acceleration(a, b, p, config)[0]  # noqa: E731
-    a0 = acc(qk, qdk)
-    guess = jnp.stack([a0, a0])
+    a0 = acc(st.q, st.qd)
+    st = dataclasses.replace(st, a=jnp.stack([a0, a0]))
     h_sample = SAVE_EVERY * p.dt
-    lu = jax.lax.stop_gradient(newton_lu(lambda a, b: stiff_jacobian(a, b, p, config), qk, qdk, h_sample))
+    lu = jax.lax.stop_gradient(newton_lu(lambda a, b: stiff_jacobian(a, b, p, config), st.q, st.qd, h_sample))
 
     def advance(tau):
-        q1, v1, *_ = radau_step(acc, qk, qdk, tau, guess, lu, 3 * config.newton_iters)
-        return q1, v1
+        return _advance(p, config, st, tau, lu, 3 * config.newton_iters)
 
     def height(tau):
         return lowest_points(advance(tau)[0], p, knee)[1, 1]
 
-    def newton(tau, _):
-        g, dg = jax.jvp(height, (tau,), (jnp.ones_like(tau),))
-        return jnp.clip(tau - g / dg, 0.0, 2.0 * h_sample), None
+    def solve(f, tau_init):
+        def newton(tau, _):
+            g, dg = jax.jvp(f, (tau,), (jnp.ones_like(tau),))
+            return jnp.clip(tau - g / dg, 0.0, 2.0 * h_sample), None
 
-    tau0 = h_sample * y[k] / (y[k] - y[k + 1])
-    tau, _ = jax.lax.scan(newton, tau0, None, length=EVENT_NEWTON)
-    q1, v1 = advance(tau)
+        return jax.lax.scan(newton, tau_init, None, length=EVENT_NEWTON)[0]
+
+    def tangent_solve(g, r):
+        return r / jax.jvp(g, (jnp.zeros_like(r),), (jnp.ones_like(r),))[1]
+
+    tau0 = jax.lax.stop_gradient(h_sample * y[k] / (y[k] - y[k + 1]))
+    tau = jax.lax.custom_root(height, tau0, solve, tangent_solve)
+    q1, v1, _, diss, *_ = advance(tau)
     x_next = reduce(q1[_SWAP], v1[_SWAP])
-    return jnp.where(found, x_next, jnp.nan), tk + tau
+    return dict(
+        x_next=jnp.where(found, x_next, jnp.nan),
+        period=st.t + tau,
+        dissipated=diss,
+        advance=q1[0] - q[0],
+        found=found,
+        status=traj.status[-1],
+    )
+
+
+def step_map(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAMPLES):
+    """Touchdown to next touchdown, legs relabelled: ``(P(x), period [s])`` (see :func:`step_record`)."""
+    r = step_record(x, p, config, n_samples)
+    return r["x_next"], r["period"]

@@ -1,0 +1,218 @@
+"""Periodic gaits of the walker: fixed points of the touchdown step map, with stability and energy.
+
+:func:`periodic_gait` is the traceable, differentiable core (Newton on :func:`jaxwalk.step_map.step_map`
+by :func:`jaxwalk.limit_cycle.find_fixed_point`; gradients with respect to any parameter leaf by the
+implicit function theorem). :func:`solve` is its jitted, cached host-side front end, and
+:func:`section_guess` finds a starting guess by walking from :func:`jaxwalk.initial.initial_state`.
+
+Cost on the 2-core CPU (measured, default dt = 1e-4): one step map 0.6 s (pin) / 3 s (four-bar); one
+map Jacobian (10 forward tangents) 2 s / ~15 s; compiling the solver 1.5 min (pin) / several minutes
+(four-bar; the persistent compilation cache keeps it across runs).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxwalk import step_map as sm
+from jaxwalk.initial import initial_state
+from jaxwalk.limit_cycle import find_fixed_point
+from jaxwalk.params import WalkerConfig, WalkerParams
+from jaxwalk.simulate import simulate
+from jaxwalk.validate import validate
+
+TOL = 1e-11  # Newton stops once max |P(x) - x| is below this
+ITERS = 12  # Newton budget
+SETTLE_S = 3.0  # [s] walked from the initial state before the section guess is taken
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class PeriodicGait:
+    """A periodic gait on the touchdown section (:mod:`jaxwalk.step_map`).
+
+    Attributes:
+        x: reduced section state (10,) at touchdown (legs relabelled: leg 1 touches down).
+        residual: ``max |P(x) - x|``.
+        converged: ``residual <= tol`` of the solve.
+        multipliers: Floquet multipliers (complex, (10,)), by decreasing magnitude.
+        period: step period [s].
+        dissipated: energy dissipated per step [J].
+        advance: hip displacement along the slope per step (the step length) [m].
+        cot: cost of transport ``dissipated / (weight * advance)`` [-] (= sin|slope| on a periodic
+            gait: the energy identity).
+        jacobian: the step map's Jacobian at ``x`` (10, 10).
+    """
+
+    x: jax.Array
+    residual: jax.Array
+    converged: jax.Array
+    multipliers: jax.Array
+    period: jax.Array
+    dissipated: jax.Array
+    advance: jax.Array
+    cot: jax.Array
+    jacobian: jax.Array
+
+    @property
+    def spectral_radius(self):
+        """Largest multiplier magnitude (< 1: asymptotically stable)."""
+        return jnp.max(jnp.abs(self.multipliers), axis=-1)
+
+    @property
+    def speed(self):
+        """Mean forward velocity along the slope [m/s]."""
+        return self.advance / self.period
+
+    def stability(self) -> str:
+        """How the largest multiplier sits (host side): 'stable' or how it left the unit circle."""
+        lam = complex(np.asarray(self.multipliers)[0])
+        if abs(lam) < 1.0:
+            return "stable"
+        if abs(lam.imag) > 1e-9:
+            return "unstable: a complex pair outside the unit circle (Neimark-Sacker)"
+        return (
+            "unstable: a multiplier beyond -1 (period doubling)"
+            if lam.real < 0
+            else ("unstable: a multiplier beyond +1 (fold / saddle)")
+        )
+
+
+def periodic_gait(
+    x0,
+    p: WalkerParams,
+    config: WalkerConfig,
+    *,
+    iters: int = ITERS,
+    tol: float = TOL,
+    multipliers: bool = True,
+):
+    """The periodic gait nearest ``x0`` (traceable; differentiable in ``p`` by the IFT).
+
+    Args:
+        x0: initial guess of the section state (10,), e.g. :func:`section_guess`.
+        p: parameters; config: static configuration.
+        iters: Newton budget; tol: residual tolerance.
+        multipliers: static; compute the map's Jacobian and the Floquet multipliers (off: NaN, and a
+            derivative of the result needs first derivatives of the step map only).
+    Returns:
+        :class:`PeriodicGait` (check ``converged``; nothing raises inside traced code).
+    """
+    fp = find_fixed_point(
+        lambda z, pp: sm.step_map(z, pp, config)[0], x0, p, iters=iters, tol=tol, jacobian=multipliers
+    )
+    rec = sm.step_record(fp.x, p, config)
+    cot = rec["dissipated"] / (p.weight() * rec["advance"])
+    return PeriodicGait(
+        x=fp.x,
+        residual=fp.residual,
+        converged=fp.converged & rec["found"],
+        multipliers=fp.multipliers,
+        period=rec["period"],
+        dissipated=rec["dissipated"],
+        advance=rec["advance"],
+        cot=cot,
+        jacobian=fp.jacobian,
+    )
+
+
+@functools.cache
+def _jitted(config: WalkerConfig, iters: int, tol: float):
+    return jax.jit(lambda x0, p: periodic_gait(x0, p, config, iters=iters, tol=tol))
+
+
+@functools.cache
+def jitted_step_record(config: WalkerConfig):
+    """``jax.jit`` of :func:`jaxwalk.step_map.step_record` for ``config`` (cached per config)."""
+    return jax.jit(lambda x, p: sm.step_record(x, p, config))
+
+
+def solve(
+    p: WalkerParams, config: WalkerConfig, x0=None, *, iters: int = ITERS, tol: float = TOL
+) -> PeriodicGait:
+    """Host-side: validate, guess (if ``x0`` is None) and solve; compiled once per config.
+
+    Raises:
+        ValueError: invalid parameters (see :func:`jaxwalk.validate.validate`), or no touchdown found
+            while walking for the guess (the walker fell).
+    """
+    validate(p, config)
+    x0 = section_guess(p, config) if x0 is None else jnp.asarray(x0, jnp.float64)
+    return _jitted(config, iters, float(tol))(x0, p)
+
+
+def section_guess(p: WalkerParams, config: WalkerConfig, settle_s: float = SETTLE_S):
+    """Section state at the last touchdown after walking ``settle_s`` seconds from the initial state.
+
+    The touchdown is located on the adaptive trajectory's output grid (2 ms), which puts the guess
+    within a few 1e-3 of the periodic gait for the default walkers (the gait is stable, so the walk
+    has settled towards it).
+
+    Raises:
+        ValueError: the walker fell or never touched down after ``t > 1 s``.
+    """
+    tr = simulate(p, initial_state(p, config.knee), config, t_final=settle_s, out_dt=0.002)
+    st = np.asarray(tr.status)
+    y, t = np.asarray(tr.contact_pos[:, :, 1]), np.asarray(tr.t)
+    if st[-1] != 0 and (st[-1] & ~1):
+        raise ValueError(f"no periodic gait guess: the walker fell while settling ({st[-1]})")
+    hits = [(i, f) for f in (0, 1) for i in range(len(t) - 1) if y[i, f] > 0 >= y[i + 1, f] and t[i] > 1.0]
+    if not hits:
+        raise ValueError(f"no periodic gait guess: no touchdown between 1 s and {settle_s} s")
+    i, f = max(hits)
+    return sm.section_state(tr, i, f)
+
+
+def iterate(x, p: WalkerParams, config: WalkerConfig, n_steps: int) -> np.ndarray:
+    """``n_steps`` applications of the step map from ``x`` (host loop over a jitted map): (n + 1, 10).
+
+    A step that finds no touchdown (a fall) gives NaN rows from there on.
+    """
+    f = jitted_step_record(config)
+    out = [np.asarray(x)]
+    for _ in range(n_steps):
+        x = f(x, p)["x_next"]
+        out.append(np.asarray(x))
+    return np.stack(out)
+
+
+#: names of the reduced section state's components (leg 1 is the one touching down)
+X_NAMES = (
+    "theta_1f",
+    "theta_1k",
+    "theta_2f",
+    "theta_2k",
+    "xd_h",
+    "yd_h",
+    "theta_1f_dot",
+    "theta_1k_dot",
+    "theta_2f_dot",
+    "theta_2k_dot",
+)
+
+
+def gait_trajectory(gait: PeriodicGait, p: WalkerParams, config: WalkerConfig, n_steps: int = 2, out_dt=1e-3):
+    """Simulate ``n_steps`` periods (plus 5 %) of the periodic gait from its touchdown state (adaptive)."""
+    from jaxwalk.simulate import make_state
+
+    q, qd = sm.full_state(jnp.asarray(gait.x), p, config.knee)
+    t_final = float(gait.period) * (n_steps + 0.05)
+    return simulate(p, make_state(q, qd), config, t_final=t_final, out_dt=out_dt, check=False)
+
+
+def gait_descriptors(gait: PeriodicGait, p: WalkerParams, config: WalkerConfig, n_steps: int = 2) -> dict:
+    """Mean of :func:`jaxwalk.gait.step_descriptors` over ``n_steps`` steps simulated from the gait.
+
+    The first heel strike is the touchdown at t = 0 (detected a few samples later, when the normal
+    force passes the events threshold), so every simulated period is a complete step.
+    """
+    from jaxwalk.gait import DESCRIPTORS, step_descriptors
+
+    traj = gait_trajectory(gait, p, config, n_steps)
+    d = step_descriptors(jax.tree.map(np.asarray, traj), float(p.weight()))
+    return {k: float(np.mean(d[k])) if len(d[k]) else float("nan") for k in DESCRIPTORS}
