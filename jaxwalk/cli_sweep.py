@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import tomllib
 from pathlib import Path
@@ -90,6 +91,13 @@ def add_sweep(subparsers) -> None:
     mode.add_argument("--resume", action="store_true", help="continue an existing sweep (the default)")
     mode.add_argument(
         "--overwrite", action="store_true", help="delete an existing sweep's results, start again"
+    )
+    parser.add_argument(
+        "--cpu-devices",
+        type=int,
+        default=None,
+        help="split the CPU into this many host devices, each chunk sharded over them (default: the "
+        "number of cores; 1 = off; ignored when XLA_FLAGS already sets a device count)",
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the plots")
     parser.add_argument("--stop-after", type=int, default=None, help=argparse.SUPPRESS)  # tests: k chunks
@@ -225,13 +233,33 @@ def build_sweep(cfg: dict):
     return make(base, config, cfg["axes"]), walk
 
 
+def split_cpu(n: int | None) -> None:
+    """Expose the CPU as ``n`` host devices (default ``os.cpu_count()``) so that chunks use every core.
+
+    A single CPU device runs a batched simulation on one core (its small per-member operations do not
+    use XLA's intra-op threads): two forced host devices on a 2-core machine give 1.9x
+    (benchmarks/sweep.py). Sets ``--xla_force_host_platform_device_count`` in ``XLA_FLAGS``, which
+    takes effect only if JAX has not started its backend yet (true when the command starts) and is
+    left alone when the user's XLA_FLAGS already set it.
+    """
+    n = (os.cpu_count() or 1) if n is None else n
+    flags = os.environ.get("XLA_FLAGS", "")
+    if n > 1 and "xla_force_host_platform_device_count" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+
+
 def run_sweep(args: argparse.Namespace) -> int:
     """Handler of ``jaxwalk sweep``."""
+    if args.cpu_devices is not None and args.cpu_devices < 1:
+        return _error(f"--cpu-devices must be >= 1, got {args.cpu_devices}")
+    split_cpu(args.cpu_devices)  # before anything starts JAX's backend (the presets create arrays)
     try:
         cfg = load_config(args)
         spec, walk = build_sweep(cfg)
     except ValueError as e:
         return _error(str(e))
+
+    import jax
 
     from jaxwalk import sweep
     from jaxwalk.cli import _atomic, _enable_compilation_cache
@@ -239,9 +267,11 @@ def run_sweep(args: argparse.Namespace) -> int:
     _enable_compilation_cache()
     out = cfg["out"]
     n_chunks = math.ceil(spec.n_members / cfg["chunk"])
+    devices = jax.local_devices()
     print(
         f"sweep: {spec.n_members} members ({cfg['mode']} over {', '.join(spec.axes)}), {cfg['knee']} knee, "
-        f"{walk.horizon:g} s each, {n_chunks} chunks of {cfg['chunk']} -> {out}"
+        f"{walk.horizon:g} s each, {n_chunks} chunks of {cfg['chunk']} on {len(devices)} "
+        f"{devices[0].platform} device(s) -> {out}"
     )
     try:
         res = sweep.run_sweep(

@@ -36,8 +36,9 @@ REASONS = (
     ("b3 = b4", "b3 = b4 (P2P4 vanishes)"),
     ("P2P4 > b1 + b2", "P2P4 > b1 + b2"),
     ("P2P4 < |b1 - b2|", "P2P4 < |b1 - b2|"),
+    ("too close to its assembly limits", "near its assembly limits (knee-map series diverges)"),
 )
-INVALID_GREYS = ("0.55", "0.7", "0.85", "0.4")  # one grey per reason (the last: any other)
+INVALID_GREYS = ("0.55", "0.7", "0.85", "0.45", "0.3")  # one grey per reason (the last: any other)
 
 
 def table_i_ratios() -> tuple[float, float]:

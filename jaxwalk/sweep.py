@@ -778,8 +778,11 @@ def _prepare_folder(out: Path, identity: dict, overwrite: bool, devices) -> dict
         device=_device_text(devices),
         created=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     )
-    (out / CHUNKS_DIR).mkdir(parents=True, exist_ok=True)
+    # metadata first, then the chunk folder: a process of a multi-host run that arrives in between
+    # must find a sweep folder, not "a non-empty folder without meta.json"; processes that all find
+    # no metadata write equivalent files (atomic renames, the same identity)
     _write_json(meta_path, meta)
+    (out / CHUNKS_DIR).mkdir(parents=True, exist_ok=True)
     return meta
 
 

@@ -362,7 +362,9 @@ def _cli(*argv) -> int:
 
     parser = argparse.ArgumentParser(prog="jaxwalk")
     cli_sweep.add_sweep(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["sweep", *map(str, argv)])
+    # --cpu-devices 1: the in-process backend is running already, and XLA_FLAGS must not leak into the
+    # subprocesses of other tests
+    args = parser.parse_args(["sweep", "--cpu-devices", "1", *map(str, argv)])
     return args.func(args)
 
 
@@ -373,7 +375,8 @@ def test_cli_sweep_writes_results_summary_and_plot_and_refuses_another_sweep(tmp
     out = tmp_path / "out"
     assert _cli(toml, "--out", out) == 0
     captured = capsys.readouterr()
-    assert "sweep: 2 members (grid over slope_deg), pin knee, 1.7 s each, 1 chunks of 4" in captured.out
+    head = "sweep: 2 members (grid over slope_deg), pin knee, 1.7 s each, 1 chunks of 4 on 1 cpu device(s)"
+    assert head in captured.out
     assert "[sweep] 2/2 members  100%" in captured.err
     summary = (out / "summary.txt").read_text()
     assert summary.splitlines()[0].split()[:3] == ["#", "slope_deg", "steps_walked"]
@@ -404,6 +407,19 @@ def test_cli_sweep_bad_input_exits_2_with_a_message(tmp_path, capsys, toml, argv
     err = capsys.readouterr().err
     assert "jaxwalk sweep: error: " in err and message in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_split_cpu_sets_the_host_device_count_unless_the_user_did(monkeypatch):
+    from jaxwalk import cli_sweep
+
+    monkeypatch.setenv("XLA_FLAGS", "--xla_dump_to=/tmp/x")
+    cli_sweep.split_cpu(3)
+    assert os.environ["XLA_FLAGS"] == "--xla_dump_to=/tmp/x --xla_force_host_platform_device_count=3"
+    cli_sweep.split_cpu(5)  # already set: left alone
+    assert os.environ["XLA_FLAGS"].endswith("count=3")
+    monkeypatch.delenv("XLA_FLAGS")
+    cli_sweep.split_cpu(1)
+    assert "XLA_FLAGS" not in os.environ
 
 
 def test_example_sweep_file_describes_a_slope_sweep():
@@ -484,15 +500,16 @@ def test_design_map_links_keep_the_size_and_mask_unassemblable_geometries(tmp_pa
             return dict(cols, status=np.zeros(n, np.int8), status_text=np.array(["ok"] * n))
 
     res = sweep.run_sweep(
-        dm.design_map_spec([0.43, 0.8, 1.0], [0.5, 0.95]), Metrics(), chunk_size=8, progress=False
+        dm.design_map_spec([0.43, 0.6, 0.8, 1.0], [0.5, 0.95]), Metrics(), chunk_size=8, progress=False
     )
     status, text = res.grid("status"), res.grid("status_text")
-    assert (status == sweep.INVALID).tolist() == [[True, False], [True, False], [True, True]]
+    assert (status == sweep.INVALID).tolist() == [[True, False], [True, False], [True, True], [True, True]]
     assert dm.reason_category(str(text[0, 0])) == 2 and "P2P4 < |b1 - b2|" in str(text[0, 0])
-    assert dm.reason_category(str(text[2, 1])) == 0 and "b3 = b4" in str(text[2, 1])
+    assert dm.reason_category(str(text[2, 1])) == 3 and "series does not converge" in str(text[2, 1])
+    assert dm.reason_category(str(text[3, 1])) == 0 and "b3 = b4" in str(text[3, 1])
     np.testing.assert_allclose(res.grid("speed")[:2, 1], 0.95, rtol=1e-14)
     got34, got12 = dm.design_map_axes(res)
-    np.testing.assert_allclose(got34, [0.43, 0.8, 1.0], rtol=1e-14)
+    np.testing.assert_allclose(got34, [0.43, 0.6, 0.8, 1.0], rtol=1e-14)
     np.testing.assert_allclose(got12, [0.5, 0.95], rtol=1e-14)
     path = tmp_path / "map.png"
     dm.plot_design_map(res, path)
@@ -505,7 +522,7 @@ def test_knee_design_map_walks_the_assemblable_geometries():
     from jaxwalk import design_map as dm
 
     walk = sweep.Walk(t_final=0.3)
-    res = dm.knee_design_map([0.43, 0.8], [0.5, 0.95], walk=walk, chunk_size=4, progress=False)
+    res = dm.knee_design_map([0.43, 0.6], [0.5, 0.95], walk=walk, chunk_size=4, progress=False)
     status = res.grid("status")
     assert status[0, 0] == sweep.INVALID and status[1, 0] == sweep.INVALID
     assert status[0, 1] == sweep.INCOMPLETE and status[1, 1] == sweep.INCOMPLETE  # no step in 0.3 s
