@@ -190,6 +190,20 @@ def _fmt_rows(rows: list[dict], base: float) -> list[str]:
     return lines
 
 
+def _revision() -> str:
+    """The code measured: git revision, and whether jaxwalk/ differs from it."""
+    git = ["git", "-C", str(REPO_ROOT)]
+    out = dict(capture_output=True, text=True)
+    rev = subprocess.run([*git, "rev-parse", "--short", "HEAD"], **out).stdout.strip()
+    dirty = subprocess.run([*git, "status", "--porcelain", "jaxwalk"], **out).stdout
+    return f"commit {rev or '?'}{' + uncommitted changes in jaxwalk/' if dirty.strip() else ''}"
+
+
+def load() -> str:
+    """The 1-minute load average against the core count (other work on the machine skews every figure)."""
+    return f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+
+
 def _verdict(ok: bool) -> str:
     return "met" if ok else "missed"
 
@@ -219,15 +233,19 @@ def main(argv=None) -> int:
     fig8_s = args.fig8_seconds or (1.0 if args.quick else 4.0)
     shard_batch = 16 if args.quick else 64
 
-    print(f"jaxwalk sweep benchmark, {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC")
+    print(f"jaxwalk sweep benchmark, {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, {_revision()}")
     print(
         f"device: {jax.devices()[0].platform} x {len(jax.devices())} ({platform.machine()}, "
         f"{os.cpu_count()} CPUs), jax {jax.__version__}; pin walker unless stated, outputs every {OUT_DT} s"
     )
+    print(f"at the start: {load()}")
     print()
     rows = [measure_batch("pin", b, sim_s, args.repeats) for b in batches]
     base = rows[0]["steps_per_s"]
-    print(f"1. walker integration steps per second against batch size (ratio: to batch {rows[0]['batch']})")
+    print(
+        f"1. walker integration steps per second against batch size "
+        f"(ratio: to batch {rows[0]['batch']}; {load()})"
+    )
     print("\n".join(_fmt_rows(rows, base)))
     best = max(rows, key=lambda r: r["steps_per_s"])
     print(
@@ -241,7 +259,7 @@ def main(argv=None) -> int:
     )
     lp = measure_loop("pin", loop_batch, sim_s)
     speedup = lp["wall_s"] / vm["wall_s"]
-    print(f"2. vmap against a Python loop of single calls, {loop_batch} members x {sim_s} s")
+    print(f"2. vmap against a Python loop of single calls, {loop_batch} members x {sim_s} s ({load()})")
     print(f"   vmap: {vm['wall_s']:.3f} s ({vm['steps_per_s']:.3g} steps/s), compile {vm['compile_s']:.1f} s")
     print(f"   loop: {lp['wall_s']:.3f} s ({lp['steps_per_s']:.3g} steps/s), compile {lp['compile_s']:.1f} s")
     verdict = "met" if speedup >= TARGET_VMAP_SPEEDUP else "missed"
@@ -250,6 +268,7 @@ def main(argv=None) -> int:
 
     sh = run_sharding(shard_batch, sim_s, args.repeats)
     print(f"3. sharded (2 forced host devices, shard_map) against unsharded (1 of them), batch {shard_batch}")
+    print(f"   ({load()}; needs an idle second core)")
     print("\n".join(_fmt_rows(sh, sh[1]["steps_per_s"])))
     print(f"   sharded / unsharded speed: {sh[0]['steps_per_s'] / sh[1]['steps_per_s']:.2f}x")
     print()
@@ -275,7 +294,7 @@ def main(argv=None) -> int:
         f"   total (extrapolated, run time only{', pin only' if args.no_fourbar else ''}): {total:.0f} s "
         f"(target <= {TARGET_FIG8_S:g} s: {'met' if total <= TARGET_FIG8_S else 'missed'})"
     )
-    print(f"peak RSS of this process: {peak_rss_mb():.0f} MB")
+    print(f"peak RSS of this process: {peak_rss_mb():.0f} MB; at the end: {load()}")
     return 0
 
 

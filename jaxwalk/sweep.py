@@ -1012,6 +1012,7 @@ def run_sweep(
     chunk_idx = [np.arange(k * chunk_size, min(n, (k + 1) * chunk_size)) for k in range(n_chunks)]
     identity = _identity(spec, evaluation, chunk_size)
     stream = sys.stderr if stream is None else stream
+    here = _device_text(devices)  # this process's devices (meta.json has the creator's)
     chunks: dict[int, dict] = {}
     if out is not None:
         out = Path(out)
@@ -1020,7 +1021,7 @@ def run_sweep(
             if _chunk_path(out, k).exists():
                 chunks[k] = _load_chunk(out, k, chunk_idx[k])
     else:
-        meta = dict(identity, device=_device_text(devices))
+        meta = dict(identity, device=here)
     todo = [k for k in range(n_chunks) if k % pc == pi and k not in chunks]
     if stop_after is not None:
         todo = todo[: max(0, stop_after)]
@@ -1034,7 +1035,7 @@ def run_sweep(
         wall = time.perf_counter() - start
         if out is not None:
             write_npz(_chunk_path(out, k), res)
-            _log(out, dict(chunk=k, members=len(chunk_idx[k]), wall_s=round(wall, 3), device=meta["device"]))
+            _log(out, dict(chunk=k, members=len(chunk_idx[k]), wall_s=round(wall, 3), device=here))
         chunks[k], template = res, res
         prog.update(len(chunk_idx[k]), wall, int(np.sum(res.get("int_steps", 0))))
     prog.close()

@@ -528,3 +528,26 @@ def test_knee_design_map_walks_the_assemblable_geometries():
     assert status[0, 1] == sweep.INCOMPLETE and status[1, 1] == sweep.INCOMPLETE  # no step in 0.3 s
     assert np.all(np.isfinite(res.grid("q_end")[:, 1])) and np.all(res.grid("int_steps")[:, 1] > 10)
     assert np.all(res.grid("sim_status")[:, 1] == 0)
+
+
+@pytest.mark.slow
+def test_multihost_example_two_local_processes_share_one_results_folder(tmp_path):
+    """examples/multihost.py --local-test 2: jax.distributed on CPU, each process writes its chunks."""
+    out = tmp_path / "mh"
+    env = dict(os.environ, PYTHONPATH=str(REPO_ROOT))
+    env.setdefault("JAX_COMPILATION_CACHE_DIR", str(REPO_ROOT / ".jax_cache"))
+    run = subprocess.run(
+        [sys.executable, "examples/multihost.py", "--local-test", "2", "--out", str(out), "--wait-s", "300"],
+        cwd=REPO_ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    res = sweep.load_results(out)
+    assert res.complete and res.spec.n_members == 16
+    log = [json.loads(line) for line in (out / sweep.LOG_NAME).read_text().splitlines()]
+    assert sorted(e["chunk"] for e in log) == [0, 1, 2, 3]
+    assert {e["chunk"] % 2 for e in log if e["process"] == 1} == {1}  # chunk k on process k % 2
+    assert all(e["device"].endswith(f"(process {e['process']})") for e in log)
