@@ -67,8 +67,10 @@ def stage_states(q0, v0, h, a):
 
 
 def _tangent_solve(g, y):
-    # g is the residual linearised at the converged stages (only used under differentiation)
-    mat = jax.jacfwd(lambda x: g(x.reshape(y.shape)).ravel())(y.ravel())
+    # g is the residual linearised at the converged stages (only used under differentiation). Its
+    # matrix is built at zero, not at y: under jax.jacfwd (vmap over tangents) y is batched, and a
+    # matrix built at y would be rebuilt once per tangent although it does not depend on it.
+    mat = jax.jacfwd(lambda x: g(x.reshape(y.shape)).ravel())(jnp.zeros(y.size, y.dtype))
     return jnp.linalg.solve(mat, y.ravel()).reshape(y.shape)
 
 

@@ -25,11 +25,12 @@ class FixedPoint:
     """Result of :func:`find_fixed_point`.
 
     Attributes:
-        x: the fixed point (n,).
-        residual: ``max |P(x) - x|`` at the returned x.
+        x: the fixed point (n,) (differentiable in ``params``, IFT).
+        residual: ``max |P(x) - x|`` at the returned x (differentiable).
         converged: ``residual <= tol``.
-        jacobian: ``dP/dx`` at x (n, n).
+        jacobian: ``dP/dx`` at x (n, n) (not differentiated: see :func:`find_fixed_point`).
         multipliers: eigenvalues of ``jacobian`` sorted by decreasing magnitude (complex, (n,)).
+        aux: the map's auxiliary output at x (``has_aux=True``; differentiable), else None.
     """
 
     x: jax.Array
@@ -37,11 +38,12 @@ class FixedPoint:
     converged: jax.Array
     jacobian: jax.Array
     multipliers: jax.Array
+    aux: object = None
 
     @property
     def spectral_radius(self):
         """Largest multiplier magnitude (< 1: the periodic gait is asymptotically stable)."""
-        return jnp.max(jnp.abs(self.multipliers))
+        return jnp.max(jnp.abs(self.multipliers), axis=-1)
 
 
 def floquet_multipliers(jacobian, n_trivial: int = 0):
@@ -63,58 +65,92 @@ def _value_and_jacfwd(f, x):
 
 
 def find_fixed_point(
-    step_map, x0, params, *, iters: int = 30, tol: float = 1e-12, n_trivial: int = 0, jacobian: bool = True
+    step_map,
+    x0,
+    params,
+    *,
+    iters: int = 30,
+    tol: float = 1e-12,
+    n_trivial: int = 0,
+    has_aux: bool = False,
+    differentiable_multipliers: bool = False,
 ):
     """Newton's method for ``P(x, params) = x``, differentiable in ``params`` (IFT).
 
+    Each Newton iteration evaluates ``P`` and ``dP/dx`` in one forward-mode pass; the iteration that
+    finds the residual below ``tol`` has the Jacobian at the fixed point, which gives the Floquet
+    multipliers at no extra cost. Those are outside the differentiated path (``custom_root``'s
+    auxiliary output): their derivatives are zero unless ``differentiable_multipliers`` recomputes
+    ``dP/dx`` at the root (its derivatives then need second derivatives of the map).
+
     Args:
-        step_map: pure function ``(x, params) -> x_next`` (jittable).
+        step_map: pure function ``(x, params) -> x_next`` (jittable), or ``-> (x_next, aux)`` with
+            ``has_aux=True``.
         x0: initial guess (n,).
         params: any pytree the map depends on (differentiated through the implicit function theorem).
-        iters: Newton budget (the loop stops early once the residual is below ``tol``).
+        iters: Newton budget (the loop stops once the residual is below ``tol``).
         tol: residual ``max |P(x) - x|`` below which Newton stops and the result counts as converged.
         n_trivial: number of trivial (zero) multipliers to drop.
-        jacobian: static; compute ``dP/dx`` and the multipliers at the fixed point. Off, they are NaN
-            and differentiating the result costs first derivatives of the map only (the multipliers'
-            derivatives need second ones).
+        has_aux: static; the map returns ``(x_next, aux)``; ``aux`` at the root is returned,
+            differentiable (e.g. the step period).
+        differentiable_multipliers: static; see above.
     Returns:
         :class:`FixedPoint`. Never raises inside traced code: check ``converged``.
     """
 
+    def full(x):
+        out = step_map(x, params)
+        return out if has_aux else (out, None)
+
     def residual(x):
-        return step_map(x, params) - x
+        return full(x)[0] - x
 
     def solve(f, x_init):
         # Newton with an early exit (a while_loop: ``solve`` is never differentiated, custom_root
-        # differentiates the root instead); the Jacobian is only built while the residual is too big
-        def cond(carry):
-            i, _, rnorm = carry
-            return (i < iters) & (rnorm > tol)
+        # differentiates the root instead)
+        n = x_init.shape[0]
 
-        def finite_norm(r):  # a non-finite residual stops the loop (the result is flagged unconverged)
-            n = jnp.max(jnp.abs(r))
-            return jnp.where(jnp.isfinite(n), n, 0.0)
+        def cond(carry):
+            i, _, _, stop = carry
+            return (i < iters) & ~stop
 
         def body(carry):
-            i, x, _ = carry
+            i, x, _, _ = carry
             jac, r = _value_and_jacfwd(f, x)
+            rnorm = jnp.max(jnp.abs(r))
             dx = jnp.linalg.solve(jac, r)
-            x_new = jnp.where(jnp.all(jnp.isfinite(dx)), x - dx, x)
-            return i + 1, x_new, finite_norm(f(x_new))
+            stop = ~(rnorm > tol) | ~jnp.all(jnp.isfinite(dx))  # converged, or a NaN residual/update
+            return i + 1, jnp.where(stop, x, x - dx), jac, stop
 
-        _, x, _ = jax.lax.while_loop(cond, body, (0, x_init, finite_norm(f(x_init))))
-        return x
+        init = (0, x_init, jnp.full((n, n), jnp.nan, x_init.dtype), jnp.asarray(False))
+        _, x, jac, _ = jax.lax.while_loop(cond, body, init)
+        return x, jac + jnp.eye(n, dtype=x.dtype)  # d(P - x)/dx + I = dP/dx
 
     def tangent_solve(g, y):
-        return jnp.linalg.solve(jax.jacfwd(g)(y), y)
+        # g is linear: its matrix is built at zero so that a batch of tangents (jacfwd) shares it
+        return jnp.linalg.solve(jax.jacfwd(g)(jnp.zeros(y.shape, y.dtype)), y)
 
-    x = jax.lax.custom_root(residual, jnp.asarray(x0), solve, tangent_solve)
-    if jacobian:
-        jac, x_next = _value_and_jacfwd(lambda z: step_map(z, params), x)
-        lam = floquet_multipliers(jac, n_trivial)
+    x, jac = jax.lax.custom_root(residual, jnp.asarray(x0), solve, tangent_solve, has_aux=True)
+    if differentiable_multipliers:
+        jac, (x_next, aux) = _jac_and_full(full, x)
     else:
-        x_next = step_map(x, params)
-        jac = jnp.full((x.shape[0],) * 2, jnp.nan)
-        lam = jnp.full(x.shape[0] - n_trivial, jnp.nan, dtype=jnp.complex128)
+        x_next, aux = full(x)
     res = jnp.max(jnp.abs(x_next - x))
-    return FixedPoint(x=x, residual=res, converged=res <= tol, jacobian=jac, multipliers=lam)
+    return FixedPoint(
+        x=x,
+        residual=res,
+        converged=res <= tol,
+        jacobian=jac,
+        multipliers=floquet_multipliers(jac, n_trivial),
+        aux=aux if has_aux else None,
+    )
+
+
+def _jac_and_full(full, x):
+    """(dP/dx, (P(x), aux)) from one forward-mode pass."""
+
+    def both(z):
+        y, aux = full(z)
+        return y, (y, aux)
+
+    return jax.jacfwd(both, has_aux=True)(x)

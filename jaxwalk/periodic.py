@@ -90,7 +90,7 @@ def periodic_gait(
     *,
     iters: int = ITERS,
     tol: float = TOL,
-    multipliers: bool = True,
+    differentiable_multipliers: bool = False,
 ):
     """The periodic gait nearest ``x0`` (traceable; differentiable in ``p`` by the IFT).
 
@@ -98,15 +98,22 @@ def periodic_gait(
         x0: initial guess of the section state (10,), e.g. :func:`section_guess`.
         p: parameters; config: static configuration.
         iters: Newton budget; tol: residual tolerance.
-        multipliers: static; compute the map's Jacobian and the Floquet multipliers (off: NaN, and a
-            derivative of the result needs first derivatives of the step map only).
+        differentiable_multipliers: static; by default the multipliers come free from Newton's last
+            Jacobian but carry no derivatives; True recomputes the Jacobian at the root so that they
+            do (second derivatives of the step map: a much larger compilation).
     Returns:
-        :class:`PeriodicGait` (check ``converged``; nothing raises inside traced code).
+        :class:`PeriodicGait` (check ``converged``; nothing raises inside traced code). Its x,
+        period, dissipated, advance and cot are differentiable in ``p``.
     """
+
+    def step(z, pp):
+        rec = sm.step_record(z, pp, config)
+        return rec["x_next"], rec
+
     fp = find_fixed_point(
-        lambda z, pp: sm.step_map(z, pp, config)[0], x0, p, iters=iters, tol=tol, jacobian=multipliers
+        step, x0, p, iters=iters, tol=tol, has_aux=True, differentiable_multipliers=differentiable_multipliers
     )
-    rec = sm.step_record(fp.x, p, config)
+    rec = fp.aux
     cot = rec["dissipated"] / (p.weight() * rec["advance"])
     return PeriodicGait(
         x=fp.x,
