@@ -51,7 +51,9 @@ OUT_DT = 0.01  # [s] output interval (as the sweeps)
 SLOPES_DEG = (-0.8, -1.2)  # members spread over this slope range
 FIG8_SLOPES = 40
 FIG8_STEPS = 100
-FIG8_SIM_S = FIG8_STEPS * sweep.SECONDS_PER_STEP  # [s] simulated per member (80 s)
+# [s] simulated per member: Walk(steps=100) stops at the first 10 s segment end after the 100th step,
+# which the default gait (0.74 s per step) reaches at ~74 s
+FIG8_SIM_S = 80.0
 TARGET_STEPS_PER_S = 5e5
 TARGET_FIG8_S = 60.0
 TARGET_VMAP_SPEEDUP = 10.0

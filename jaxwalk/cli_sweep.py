@@ -268,9 +268,10 @@ def run_sweep(args: argparse.Namespace) -> int:
     out = cfg["out"]
     n_chunks = math.ceil(spec.n_members / cfg["chunk"])
     devices = jax.local_devices()
+    how_long = f"{walk.horizon:g} s" if walk.steps is None else f"{walk.steps} steps (<= {walk.horizon:g} s)"
     print(
         f"sweep: {spec.n_members} members ({cfg['mode']} over {', '.join(spec.axes)}), {cfg['knee']} knee, "
-        f"{walk.horizon:g} s each, {n_chunks} chunks of {cfg['chunk']} on {len(devices)} "
+        f"{how_long} each, {n_chunks} chunks of {cfg['chunk']} on {len(devices)} "
         f"{devices[0].platform} device(s) -> {out}"
     )
     try:
@@ -322,15 +323,16 @@ def plot_sweep(res, path=None, metrics=PLOT_METRICS):
         z = res.grid(col).reshape(-1).astype(float)
         if len(varying) == 1:
             name = varying[0][1]
-            x = spec.axes[name][:, ...].ravel()
+            x = spec.axes[name].ravel()
             ok = status == sweep.OK
-            ax.plot(x, np.where(status != sweep.INVALID, z, np.nan), "o-", ms=3, color="tab:blue")
-            bad = status != sweep.OK
-            ax.plot(
-                x[bad], np.full(bad.sum(), np.nanmin(z) if np.isfinite(z).any() else 0.0), "x", color="red"
-            )
+            ax.plot(x, np.where(ok, z, np.nan), "o-", ms=3, color="tab:blue", label="ok")
+            # fell / incomplete: their values (descriptors over the steps walked before the fall)
+            bad = ~ok & (status != sweep.INVALID)
+            ax.plot(x[bad], z[bad], "x", color="red", ms=6, label="fell / incomplete")
             ax.set_xlabel(name)
-            ax.set_title(label + ("" if ok.all() else "  (x: not ok)"), fontsize=9)
+            ax.set_title(label, fontsize=9)
+            if bad.any():
+                ax.legend(fontsize=7)
         else:
             (i0, n0), (i1, n1) = varying
             shape = (spec.shape[i0], spec.shape[i1])

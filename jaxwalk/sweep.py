@@ -96,7 +96,9 @@ STATUS_NAMES = {
 }
 FALL_BITS = HIP_LOW | KNEE_OUT_OF_RANGE  # the other fatal bits are integrator failures
 
-SECONDS_PER_STEP = 0.8  # [s] horizon per requested step (as ``jaxwalk walk``); the default gait: ~0.74 s
+# [s] horizon cap per requested step: the default gait steps every ~0.74 s, slower on shallow slopes
+# (0.80 s at -0.4 deg); a member stops at the first segment end after it has walked them (Walk)
+SECONDS_PER_STEP = 1.0
 FORMAT = "jaxwalk-sweep"
 FORMAT_VERSION = 1
 META_NAME = "meta.json"
@@ -463,18 +465,20 @@ _WALK_FIELDS = (
 
 @dataclasses.dataclass(frozen=True)
 class Walk:
-    """Evaluation: walk a horizon, count the steps, and the steady-state gait descriptors.
+    """Evaluation: walk a horizon (or until a number of steps), count the steps, and the gait descriptors.
 
-    Each member is simulated with :func:`jaxwalk.simulate.simulate_adaptive` from its initial state
-    for the horizon, sampled every ``out_dt``, in segments of about ``segment_s`` seconds (each
-    continues from the previous segment's final state and restarts the step-size controller at
-    ``params.dt``; the batch stops early when every member has fallen). Then, per member on the host
-    (:func:`summarize_walk`): the steps walked before any fall, and the mean and standard deviation of
-    each :data:`jaxwalk.gait.DESCRIPTORS` over its last ``last`` complete steps (fewer if it walked
-    fewer: a fallen member's descriptors cover the steps it walked before the fall).
+    Each member is simulated with :func:`jaxwalk.simulate.simulate_adaptive` from its initial state,
+    sampled every ``out_dt``, in equal segments of at most ``segment_s`` seconds (each continues from
+    the previous segment's final state and restarts the step-size controller at ``params.dt``). A
+    member is *done* at the end of the first segment in which it fell or (with ``steps``) completed
+    ``steps`` steps; its trajectory ends there, so its result does not depend on its batch mates, and
+    the batch stops once every member is done. Then, per member on the host (:func:`summarize_walk`):
+    the steps walked before any fall, and the mean and standard deviation of each
+    :data:`jaxwalk.gait.DESCRIPTORS` over its last ``last`` complete steps (fewer if it walked fewer: a
+    fallen member's descriptors cover the steps it walked before the fall).
 
     Attributes:
-        t_final: horizon [s]; default ``steps * SECONDS_PER_STEP``.
+        t_final: horizon [s] (with ``steps``: the cap); default ``steps * SECONDS_PER_STEP``.
         steps: target number of steps: ``stable`` means walked at least this many without falling, and
             a member that neither falls nor reaches it is :data:`INCOMPLETE`.
         out_dt: output interval [s] (the descriptors' time resolution).
@@ -519,27 +523,43 @@ class Walk:
     def spec(self) -> dict:
         return dict(kind="walk", **dataclasses.asdict(self), horizon=self.horizon)
 
-    def simulate(self, params: WalkerParams, state0, config: WalkerConfig, devices: Sequence = ()) -> dict:
-        """The batched walk's host-side trajectory: field -> (B, samples, ...) numpy arrays."""
+    def simulate(
+        self, params: WalkerParams, state0, config: WalkerConfig, devices: Sequence = ()
+    ) -> tuple[dict, np.ndarray]:
+        """The batched walk on the host: (field -> (B, samples, ...) arrays, samples each member keeps)."""
         n_seg, n_out = self.segments()
         f = batched_adaptive(config, n_out, tuple(devices) if len(devices) > 1 else ())
         parts, state = [], state0
+        done_at = None  # segments each member needs (n_seg: not done early)
         for k in range(n_seg):
             traj = f(params, state, self.out_dt)
             part = {n: np.asarray(getattr(traj, n)) for n in _WALK_FIELDS}
             parts.append(part if k == 0 else {n: v[:, 1:] for n, v in part.items()})
             state = traj.final
-            if np.all(part["status"][:, -1] & FATAL):
+            if done_at is None:
+                done_at = np.full(len(part["t"]), n_seg)
+            so_far = {n: np.concatenate([p[n] for p in parts], axis=1) for n in _WALK_FIELDS}
+            for i in np.nonzero(done_at == n_seg)[0]:
+                if self._done(SimpleNamespace(**{n: v[i] for n, v in so_far.items()})):
+                    done_at[i] = k + 1
+            if np.all(done_at <= k + 1):
                 break
-        return {n: np.concatenate([p[n] for p in parts], axis=1) for n in _WALK_FIELDS}
+        return so_far, done_at * n_out + 1
+
+    def _done(self, traj) -> bool:
+        """Fell, or (with ``steps``) walked them: the member needs no further segment."""
+        if int(np.asarray(traj.status)[-1]) & FATAL:
+            return True
+        return self.steps is not None and walked_steps(traj, self.min_step_s) >= self.steps
 
     def __call__(self, params: WalkerParams, state0, config: WalkerConfig, devices: Sequence = ()) -> dict:
-        traj = self.simulate(params, state0, config, devices)
+        traj, keep = self.simulate(params, state0, config, devices)
         leaves = {f: np.asarray(getattr(params, f)) for f in _PARAM_FIELDS}
         rows = []
-        for i in range(len(traj["t"])):
+        for i in range(len(keep)):
             p = WalkerParams(**{k: v[i] for k, v in leaves.items()})
-            rows.append(summarize_walk(SimpleNamespace(**{n: v[i] for n, v in traj.items()}), p, self))
+            member = SimpleNamespace(**{n: v[i, : keep[i]] for n, v in traj.items()})
+            rows.append(summarize_walk(member, p, self))
         return {k: np.stack([r[k] for r in rows]) for k in rows[0]}
 
 
@@ -572,6 +592,13 @@ def count_steps(strikes, feet, stance0: int, min_step_s: float) -> int:
     return n
 
 
+def walked_steps(traj, min_step_s: float) -> int:
+    """:func:`count_steps` of a trajectory, the stance foot at t = 0 being the loaded one (else foot 0)."""
+    fn0 = np.asarray(traj.grf)[0, :, 1]
+    stance0 = int(np.argmax(fn0)) if np.max(fn0) > events.CONTACT_THRESHOLD else 0
+    return count_steps(*events.heel_strikes(traj), stance0, min_step_s)
+
+
 def summarize_walk(traj, params: WalkerParams, walk: Walk) -> dict:
     """Per-member outputs of :class:`Walk` from an unbatched trajectory (host side).
 
@@ -592,10 +619,7 @@ def summarize_walk(traj, params: WalkerParams, walk: Walk) -> dict:
     bits = int(np.asarray(traj.status)[-1])
     cut, i_fall = _cut_at_fall(traj)
     t = np.asarray(cut.t)
-    strikes, foot = events.heel_strikes(cut)
-    fn0 = np.asarray(cut.grf)[0, :, 1]
-    stance0 = int(np.argmax(fn0)) if np.max(fn0) > events.CONTACT_THRESHOLD else 0
-    steps_walked = count_steps(strikes, foot, stance0, walk.min_step_s)
+    steps_walked = walked_steps(cut, walk.min_step_s)
     weight = float((params.M + 2.0 * (params.m_f + params.m_t)) * params.g)
     desc = gait.step_descriptors(cut, weight)
     n_complete = len(desc["period"])

@@ -162,7 +162,8 @@ def test_vmapped_sweep_equals_a_loop_of_single_calls(mixed):
     batch = np.array([0, 4, 5, 1])
     leaves, q, qd = spec.inputs(batch)
     params = WalkerParams(**leaves)
-    traj = WALK.simulate(params, sweep.place_states(params, q, qd, "pin"), PIN)
+    traj, keep = WALK.simulate(params, sweep.place_states(params, q, qd, "pin"), PIN)
+    assert np.all(keep == traj["t"].shape[1])  # no steps target: every member keeps the horizon
     smooth = traj["t"][0] < FIRST_STRIKE
     for row, i in enumerate(batch):
         single = singles[int(i)][0]
@@ -199,6 +200,17 @@ def test_failing_members_get_their_status_and_do_not_poison_the_others(mixed):
     np.testing.assert_array_equal(d["axis.slope_deg"], MIXED_AXES["slope_deg"])
     assert np.all(d["speed"][ok] > 0.3) and np.all(d["int_steps"][ok] > 500)
     assert mixed.status_counts() == {"ok": 3, "fell": 2, "invalid": 1}
+
+
+def test_walk_with_a_steps_target_stops_at_the_first_segment_end_after_it(mixed):
+    walk = sweep.Walk(steps=1, t_final=2 * T_FINAL, segment_s=T_FINAL)  # 2 segments, WALK's samples each
+    assert walk.segments() == (2, WALK.segments()[1])
+    d = sweep.run_sweep(_mixed_spec(), walk, chunk_size=CHUNK, progress=False).data
+    ok = d["status"] == sweep.OK
+    assert ok.sum() == 3 and d["stable"][ok].all()
+    np.testing.assert_array_equal(d["t_end"][ok], T_FINAL)  # done after one step: the first segment only
+    np.testing.assert_array_equal(d["q_end"][ok], mixed.data["q_end"][ok])  # the same computation
+    np.testing.assert_array_equal(d["status"], EXPECTED_STATUS)
 
 
 def test_unassemblable_fourbar_members_are_never_evaluated():
@@ -440,7 +452,7 @@ def test_example_sweep_file_describes_a_slope_sweep():
         chunk=None,
     )
     spec, walk = cli_sweep.build_sweep(cli_sweep.load_config(args))
-    assert spec.shape == (9,) and spec.config.knee == "pin" and walk.steps == 20 and walk.horizon == 16.0
+    assert spec.shape == (9,) and spec.config.knee == "pin" and walk.steps == 20 and walk.horizon == 20.0
     np.testing.assert_allclose(spec.axes["slope_deg"], np.linspace(-0.4, -2.0, 9))
 
 
