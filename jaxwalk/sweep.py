@@ -620,7 +620,7 @@ def summarize_walk(traj, params: WalkerParams, walk: Walk) -> dict:
     cut, i_fall = _cut_at_fall(traj)
     t = np.asarray(cut.t)
     steps_walked = walked_steps(cut, walk.min_step_s)
-    weight = float((params.M + 2.0 * (params.m_f + params.m_t)) * params.g)
+    weight = float(params.weight())
     desc = gait.step_descriptors(cut, weight)
     n_complete = len(desc["period"])
     k = min(walk.last, n_complete)
