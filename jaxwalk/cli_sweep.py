@@ -81,8 +81,8 @@ def add_sweep(subparsers) -> None:
     parser.add_argument(
         "--list", dest="mode", action="store_const", const="list", help="list mode (not grid)"
     )
-    parser.add_argument("--steps", type=int, help="target steps (horizon steps x 0.8 s unless --t-final)")
-    parser.add_argument("--t-final", type=float, help="horizon [s]")
+    parser.add_argument("--steps", type=int, help="steps to walk (at most steps x 1.0 s, or --t-final)")
+    parser.add_argument("--t-final", type=float, help="horizon [s] (with --steps: the cap)")
     parser.add_argument("--out", type=Path, help=f"results folder (TOML run.out; default {DEFAULT_OUT})")
     parser.add_argument(
         "--chunk", type=int, help=f"members per chunk (TOML run.chunk; default {DEFAULT_CHUNK})"
