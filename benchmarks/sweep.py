@@ -71,15 +71,20 @@ def members(knee: str, n: int, lo: float = SLOPES_DEG[0], hi: float = SLOPES_DEG
 
 
 def _median_wall(call, repeats: int, long_s: float = 30.0):
-    """(median wall [s], last result) of ``repeats`` calls (one call if the first exceeds long_s)."""
-    walls, out = [], None
+    """(median wall [s], its process CPU time [s], last result) of ``repeats`` calls (one if > long_s).
+
+    The CPU time (all threads of this process) is what the call cost whatever else the machine runs;
+    on one device it is ~ the wall time of a quiet machine.
+    """
+    runs, out = [], None
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         out = jax.block_until_ready(call())
-        walls.append(time.perf_counter() - start)
-        if walls[0] > long_s:
+        runs.append((time.perf_counter() - start, time.process_time() - cpu))
+        if runs[0][0] > long_s:
             break
-    return statistics.median(walls), out
+    wall = statistics.median(w for w, _ in runs)
+    return wall, next(c for w, c in runs if w == wall), out
 
 
 def _counts(traj) -> tuple[int, float]:
@@ -105,7 +110,7 @@ def measure_batch(knee: str, batch: int, sim_s: float, repeats: int, devices=())
     start = time.perf_counter()
     compiled = f.lower(params, state0, OUT_DT).compile()
     compile_s = time.perf_counter() - start
-    wall, traj = _median_wall(lambda: compiled(params, state0, OUT_DT), repeats)
+    wall, cpu, traj = _median_wall(lambda: compiled(params, state0, OUT_DT), repeats)
     steps, eff = _counts(traj)
     ma = compiled.memory_analysis()
     xla_mb = (
@@ -116,9 +121,11 @@ def measure_batch(knee: str, batch: int, sim_s: float, repeats: int, devices=())
         batch=batch,
         sim_s=sim_s,
         wall_s=wall,
+        cpu_s=cpu,
         compile_s=compile_s,
         steps=steps,
         steps_per_s=steps / wall,
+        steps_per_cpu_s=steps / cpu,
         member_s_per_s=batch * sim_s / wall,
         lockstep=eff,
         xla_mb=xla_mb,
@@ -137,17 +144,18 @@ def measure_loop(knee: str, batch: int, sim_s: float) -> dict:
     start = time.perf_counter()
     compiled = simulate_adaptive.lower(*one[0], config, n_out, OUT_DT).compile()
     compile_s = time.perf_counter() - start
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     steps = 0
     for p, s in one:
         traj = jax.block_until_ready(compiled(p, s, OUT_DT))
         steps += int((np.asarray(traj.n_steps) - np.asarray(traj.n_rejected)).sum())
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     return dict(
         knee=knee,
         batch=batch,
         sim_s=sim_s,
         wall_s=wall,
+        cpu_s=cpu,
         compile_s=compile_s,
         steps=steps,
         steps_per_s=steps / wall,
@@ -178,16 +186,18 @@ def run_sharding(batch: int, sim_s: float, repeats: int) -> list[dict]:
 
 def _fmt_rows(rows: list[dict], base: float) -> list[str]:
     head = (
-        f"{'knee':7s} {'batch':>5s} {'sim [s]':>7s} {'wall [s]':>8s} {'compile':>7s} {'steps':>9s} "
-        f"{'steps/s':>9s} {'ratio':>6s} {'walker-s/s':>10s} {'lockstep':>8s} {'XLA MB':>7s} {'RSS MB':>7s}"
+        f"{'knee':7s} {'batch':>5s} {'sim [s]':>7s} {'wall [s]':>8s} {'cpu [s]':>7s} {'compile':>7s} "
+        f"{'steps':>9s} {'steps/s':>9s} {'ratio':>6s} {'steps/cpu-s':>11s} {'walker-s/s':>10s} "
+        f"{'lockstep':>8s} {'XLA MB':>7s} {'RSS MB':>7s}"
     )
     lines = [head, "-" * len(head)]
     for r in rows:
         xla = "-" if r.get("xla_mb") is None else f"{r['xla_mb']:.1f}"
         lines.append(
-            f"{r['knee']:7s} {r['batch']:5d} {r['sim_s']:7.2f} {r['wall_s']:8.3f} {r['compile_s']:7.1f} "
-            f"{r['steps']:9d} {r['steps_per_s']:9.3g} {r['steps_per_s'] / base:6.2f} "
-            f"{r['member_s_per_s']:10.3g} {r['lockstep']:8.2f} {xla:>7s} {r['rss_mb']:7.0f}"
+            f"{r['knee']:7s} {r['batch']:5d} {r['sim_s']:7.2f} {r['wall_s']:8.3f} {r['cpu_s']:7.2f} "
+            f"{r['compile_s']:7.1f} {r['steps']:9d} {r['steps_per_s']:9.3g} {r['steps_per_s'] / base:6.2f} "
+            f"{r['steps_per_cpu_s']:11.3g} {r['member_s_per_s']:10.3g} {r['lockstep']:8.2f} {xla:>7s} "
+            f"{r['rss_mb']:7.0f}"
         )
     return lines
 
@@ -262,10 +272,16 @@ def main(argv=None) -> int:
     lp = measure_loop("pin", loop_batch, sim_s)
     speedup = lp["wall_s"] / vm["wall_s"]
     print(f"2. vmap against a Python loop of single calls, {loop_batch} members x {sim_s} s ({load()})")
-    print(f"   vmap: {vm['wall_s']:.3f} s ({vm['steps_per_s']:.3g} steps/s), compile {vm['compile_s']:.1f} s")
-    print(f"   loop: {lp['wall_s']:.3f} s ({lp['steps_per_s']:.3g} steps/s), compile {lp['compile_s']:.1f} s")
+    for name, r in (("vmap", vm), ("loop", lp)):
+        print(
+            f"   {name}: {r['wall_s']:.3f} s wall, {r['cpu_s']:.2f} s cpu ({r['steps_per_s']:.3g} steps/s), "
+            f"compile {r['compile_s']:.1f} s"
+        )
     verdict = "met" if speedup >= TARGET_VMAP_SPEEDUP else "missed"
-    print(f"   vmap speed-up: {speedup:.2f}x (target >= {TARGET_VMAP_SPEEDUP:g}x at batch 256: {verdict})")
+    print(
+        f"   vmap speed-up: {speedup:.2f}x wall, {lp['cpu_s'] / vm['cpu_s']:.2f}x cpu "
+        f"(target >= {TARGET_VMAP_SPEEDUP:g}x at batch 256: {verdict})"
+    )
     print()
 
     sh = run_sharding(shard_batch, sim_s, args.repeats)
@@ -288,9 +304,9 @@ def main(argv=None) -> int:
         est = r["wall_s"] * FIG8_SIM_S / r["sim_s"]
         total += est
         print(
-            f"   {r['knee']:7s}: {r['wall_s']:.2f} s for {r['sim_s']:g} s -> {est:.0f} s for "
-            f"{FIG8_SIM_S:g} s (+ compile {r['compile_s']:.0f} s), {r['steps_per_s']:.3g} steps/s, "
-            f"lockstep {r['lockstep']:.2f}"
+            f"   {r['knee']:7s}: {r['wall_s']:.2f} s ({r['cpu_s']:.2f} s cpu) for {r['sim_s']:g} s -> "
+            f"{est:.0f} s for {FIG8_SIM_S:g} s (+ compile {r['compile_s']:.0f} s), "
+            f"{r['steps_per_s']:.3g} steps/s, lockstep {r['lockstep']:.2f}"
         )
     print(
         f"   total (extrapolated, run time only{', pin only' if args.no_fourbar else ''}): {total:.0f} s "
