@@ -563,3 +563,16 @@ def test_multihost_example_two_local_processes_share_one_results_folder(tmp_path
     assert sorted(e["chunk"] for e in log) == [0, 1, 2, 3]
     assert {e["chunk"] % 2 for e in log if e["process"] == 1} == {1}  # chunk k on process k % 2
     assert all(e["device"].endswith(f"(process {e['process']})") for e in log)
+
+
+def test_benchmark_counts_accepted_steps_and_lockstep_efficiency():
+    """benchmarks/sweep.py's arithmetic on a made-up batch: 2 members x 2 output intervals."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_sweep", REPO_ROOT / "benchmarks" / "sweep.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    traj = SimpleNamespace(n_steps=np.array([[2, 4], [4, 4]]), n_rejected=np.array([[0, 1], [0, 0]]))
+    accepted, lockstep = bench._counts(traj)
+    # accepted: 14 attempted - 1 rejected; the batch ran max(2, 4) + max(4, 4) = 8 iterations for 2 members
+    assert accepted == 13 and lockstep == 14 / 16
