@@ -8,6 +8,8 @@ Commands:
     knee    paper Figs. 3 and 4 for the Table I knee, and the d theta_k / d theta_t table
     params  the dimensional parameter set, with units
     walk    simulate the walkers on a slope: progress, per-step table, paper Figs. 5 and 6, GIFs, npz
+    gait    the periodic gait: fixed point, Floquet multipliers, energy identity, descriptors
+    reproduce  paper Figs. 3-8 and REPORT.md, claim by claim (``--quick`` for CI)
 """
 
 from __future__ import annotations
@@ -503,8 +505,21 @@ def _cut_at_fall(traj: dict) -> dict:
 
 # ---------------------------------------------------------------------------------------------
 
+
 #: Registration functions of the subcommands, in the order ``--help`` lists them.
-SUBCOMMANDS: list[Callable] = [_add_knee, _add_params, _add_walk]
+def _add_gait(subparsers) -> None:
+    from jaxwalk.cli_gait import add_gait
+
+    add_gait(subparsers)
+
+
+def _add_reproduce(subparsers) -> None:
+    from jaxwalk.reproduce import add_reproduce
+
+    add_reproduce(subparsers)
+
+
+SUBCOMMANDS: list[Callable] = [_add_knee, _add_params, _add_walk, _add_gait, _add_reproduce]
 
 
 def build_parser() -> argparse.ArgumentParser:

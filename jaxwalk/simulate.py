@@ -351,6 +351,33 @@ def simulate_steps(
     return _prepend(first, traj, final)
 
 
+@partial(jax.jit, static_argnames=("config", "n_out", "save_every"))
+def simulate_states(
+    params: WalkerParams, state0: State, config: WalkerConfig, n_out: int, save_every: int
+) -> State:
+    """:func:`simulate_steps` without the per-sample forces and energies: the states only.
+
+    The lean rollout of the step map (:mod:`jaxwalk.step_map`), where each sample would otherwise
+    cost a full vector-field evaluation and its derivatives. Returns a :class:`State` whose leaves
+    have a leading axis of ``n_out + 1`` samples (the first is ``state0``).
+    """
+    if save_every % config.jac_every:
+        raise ValueError("save_every must be a multiple of config.jac_every")
+    n_blocks = save_every // config.jac_every
+    params = prepare(params, config)
+
+    def out_step(st: State, _):
+        def blk(s, _):
+            return _step_block(params, config, s)[0], None
+
+        st, _ = jax.lax.scan(blk, st, None, length=n_blocks)
+        return st, st
+
+    state0 = _with_stage_guess(params, config, state0)
+    _, states = jax.lax.scan(out_step, state0, None, length=n_out)
+    return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b], axis=0), state0, states)
+
+
 @partial(jax.jit, static_argnames=("config", "n_out"))
 def simulate_adaptive(
     params: WalkerParams, state0: State, config: WalkerConfig, n_out: int, out_dt

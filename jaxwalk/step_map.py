@@ -9,7 +9,7 @@ Reduced state on the section, legs relabelled so that leg 1 is the one touching 
 x_h is removed (translation invariance: leg 1 touches down at x = 0) and y_h follows from the section
 constraint (leg 1's lowest point at y = 0), so no trivial Floquet multiplier remains.
 
-The map integrates with fixed steps (:func:`jaxwalk.simulate.simulate_steps`), so it is a smooth
+The map integrates with fixed steps (:func:`jaxwalk.simulate.simulate_states`), so it is a smooth
 function of ``x`` and of the parameters (an adaptive step sequence would make it piecewise smooth and
 cap Newton's residual near the tolerance), locates the next touchdown between output samples by
 Newton on the length of one extra Radau step, and relabels the legs.
@@ -17,16 +17,14 @@ Newton on the length of one extra Radau step, and relabels the legs.
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 
 from jaxwalk.integrator import newton_lu
 from jaxwalk.kinematics import lowest_points
 from jaxwalk.params import WalkerConfig, WalkerParams
-from jaxwalk.simulate import State, _advance, make_state, prepare, simulate_steps
-from jaxwalk.walker import acceleration, stiff_jacobian
+from jaxwalk.simulate import _advance, make_state, prepare, simulate_states
+from jaxwalk.walker import stiff_jacobian
 
 N_REDUCED = 10
 SAVE_EVERY = 10  # integration steps per sample searched for the touchdown
@@ -79,22 +77,12 @@ def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAM
     knee = config.knee
     p = prepare(p, config)
     q, qd = full_state(x, p, knee)
-    traj = simulate_steps(p, make_state(q, qd), config, n_samples, SAVE_EVERY)
-    y = traj.contact_pos[:, 1, 1]
+    traj = simulate_states(p, make_state(q, qd), config, n_samples, SAVE_EVERY)
+    y = jax.vmap(lambda qq: lowest_points(qq, p, knee)[1, 1])(traj.q)
     cross = (traj.t[:-1] > T_MIN) & (y[:-1] > 0) & (y[1:] <= 0)
     found = jnp.any(cross)
     k = jnp.argmax(cross)
-    st = State(
-        t=traj.t[k],
-        q=traj.q[k],
-        qd=traj.qd[k],
-        dissipated=traj.dissipated[k],
-        a=jnp.zeros((2, 6)),
-        status=traj.status[k],
-    )
-    acc = lambda a, b: acceleration(a, b, p, config)[0]  # noqa: E731
-    a0 = acc(st.q, st.qd)
-    st = dataclasses.replace(st, a=jnp.stack([a0, a0]))
+    st = jax.tree.map(lambda a: a[k], traj)  # its stage guess is the acceleration at the sample
     h_sample = SAVE_EVERY * p.dt
     lu = jax.lax.stop_gradient(newton_lu(lambda a, b: stiff_jacobian(a, b, p, config), st.q, st.qd, h_sample))
 

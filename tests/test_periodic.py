@@ -1,12 +1,13 @@
 """Periodic gaits of the default walkers at -1 deg: residual, drift, energy identity, IFT gradients.
 
-One compiled function per knee serves every check: ``jax.jvp`` of the periodic-gait solve along a
-parameter direction returns the gait (fixed point, multipliers, period, energy) and the implicit
-derivative of its period; the central differences re-solve with the same function. The pin walker runs
-in the default suite (a few minutes of compilation with a cold cache); the four-bar walker is
-``slow`` (its solver compiles for much longer; ``python -m pytest -q -m slow``).
+Two compiled functions per knee: the solver of ``jaxwalk gait`` (:func:`jaxwalk.periodic.solve`, shared
+with the command's test) for the gait and the re-solves of the central differences, and ``jax.jvp`` of
+the periodic-gait solve along a parameter direction for the implicit derivative of the step period.
+The pin walker runs in the default suite (a few minutes of compilation with a cold cache); the
+four-bar walker is ``slow`` (``python -m pytest -q -m slow``).
 """
 
+import functools
 import math
 
 import jax
@@ -25,13 +26,13 @@ GRAD_RTOL = 1e-5  # implicit gradient vs central differences of re-solved fixed 
 FD_STEPS = {"slope": 5e-6, "b1": 5e-7}  # [rad], [m] central-difference steps h (and 2h, Richardson)
 
 
-def solver(cfg):
-    """jit of (x0, p, direction) -> (gait, d period / d p along direction) by forward mode."""
+@functools.cache
+def derivative(cfg):
+    """jit of (x0, p, direction) -> d period / d p along direction (implicit, forward mode)."""
 
     def run(x0, p, direction):
-        f = lambda q: periodic.periodic_gait(x0, q, cfg)  # noqa: E731
-        g, dg = jax.jvp(f, (p,), (direction,))
-        return g, dg.period
+        f = lambda q: periodic.periodic_gait(x0, q, cfg).period  # noqa: E731
+        return jax.jvp(f, (p,), (direction,))[1]
 
     return jax.jit(run)
 
@@ -59,20 +60,19 @@ def check_drift(g, p, cfg):
     assert np.max(np.abs(xs - np.asarray(g.x))) <= DRIFT_TOL
 
 
-def check_gradient(run, g, p, name):
+def check_gradient(g, p, cfg, name):
     """The IFT derivative of the period along ``name`` and central differences of re-solved gaits.
 
     Richardson extrapolation of the central differences at h and 2h, (4 D(h) - D(2h)) / 3, removes
     their O(h^2) error (measured on the pin walker along the slope: D(1e-4) is 4e-3 and D(1e-5)
     7e-6 away from the implicit derivative), leaving O(h^4) and the re-solves' residual (1e-11) / h.
     """
-    d = direction(p, name)
-    _, grad = run(g.x, p, d)
+    grad = derivative(cfg)(g.x, p, direction(p, name))
     val = float(getattr(p, name))
 
     def central(h):
-        plus, _ = run(g.x, p.replace(**{name: val + h}), d)
-        minus, _ = run(g.x, p.replace(**{name: val - h}), d)
+        plus = periodic.solve(p.replace(**{name: val + h}), cfg, g.x)
+        minus = periodic.solve(p.replace(**{name: val - h}), cfg, g.x)
         assert bool(plus.converged) and bool(minus.converged)
         return (float(plus.period) - float(minus.period)) / (2 * h)
 
@@ -84,40 +84,54 @@ def check_gradient(run, g, p, name):
 def pin():
     p = default_params(-1.0)
     cfg = WalkerConfig(knee="pin")
-    run = solver(cfg)
-    g, _ = run(periodic.section_guess(p, cfg), p, direction(p, "slope"))
-    return p, cfg, run, g
+    return p, cfg, periodic.solve(p, cfg)
 
 
 def test_pin_periodic_gait_residual_stability_energy(pin):
-    p, cfg, _, g = pin
+    p, cfg, g = pin
     check_gait(g, p)
 
 
 def test_pin_twenty_steps_from_the_fixed_point_stay_on_it(pin):
-    p, cfg, _, g = pin
+    p, cfg, g = pin
     check_drift(g, p, cfg)
 
 
 def test_pin_implicit_gradient_wrt_slope_and_b1(pin):
-    p, cfg, run, g = pin
-    grad, fd = check_gradient(run, g, p, "slope")
+    p, cfg, g = pin
+    grad, fd = check_gradient(g, p, cfg, "slope")
     assert abs(grad) > 1e-2  # the period does depend on the slope
     assert abs(grad / fd - 1.0) <= GRAD_RTOL, (grad, fd)
     # the pin knee has no four-bar: the derivative along b1 is exactly zero
-    _, db1 = run(g.x, p, direction(p, "b1"))
-    assert float(db1) == 0.0
+    assert float(derivative(cfg)(g.x, p, direction(p, "b1"))) == 0.0
+
+
+def test_gait_command_prints_and_writes_the_gait(pin, tmp_path, capsys):
+    import json
+
+    from jaxwalk import cli
+
+    p, cfg, g = pin
+    assert cli.main(["gait", "--knee", "pin", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "spectral radius" in out and "stable" in out and "energy identity" in out
+    s = json.loads((tmp_path / "gait_pin.json").read_text())
+    assert s["converged"] and s["residual"] <= RESIDUAL_TOL and len(s["multiplier_abs"]) == 10
+    np.testing.assert_allclose(s["period"], float(g.period), rtol=1e-9)
+    d = s["descriptors"]
+    assert all(np.isfinite(v) for v in d.values())
+    # the simulated steps repeat the periodic gait: their period is the map's, to the 1 ms sampling
+    assert abs(d["period"] - s["period"]) < 2e-3 and abs(d["cot"] / s["sin_slope"] - 1) < 1e-2
 
 
 @pytest.mark.slow
 def test_fourbar_periodic_gait_drift_energy_and_gradients():
     p = default_params(-1.0)
     cfg = WalkerConfig(knee="fourbar")
-    run = solver(cfg)
-    g, _ = run(periodic.section_guess(p, cfg), p, direction(p, "slope"))
+    g = periodic.solve(p, cfg)
     check_gait(g, p)
     check_drift(g, p, cfg)
     for name in ("slope", "b1"):
-        grad, fd = check_gradient(run, g, p, name)
+        grad, fd = check_gradient(g, p, cfg, name)
         assert abs(grad) > 1e-3, (name, grad)
         assert abs(grad / fd - 1.0) <= GRAD_RTOL, (name, grad, fd)

@@ -1,0 +1,184 @@
+"""Slope continuation (paper Fig. 8): where the passive gait stops being stable as the slope flattens.
+
+Two complementary views, both from -1 deg towards 0:
+
+- **the paper's protocol** (:func:`walk_slopes`): walk ``n_steps`` steps on each slope and count the
+  steps walked (``n_steps`` walked = stable). Every slope starts from the periodic gait of the previous
+  (steeper) slope, and all slopes run in one batched call (``jax.vmap`` over the slope leaf and the
+  start state).
+- **beyond the paper** (:func:`follow_gait`): the periodic gait itself, followed by natural-parameter
+  continuation (Newton on the step map from the previous slope's fixed point), with its Floquet
+  multipliers, so the loss of stability is located where the largest multiplier leaves the unit
+  circle, and how (through -1, +1 or as a complex pair).
+
+COT = sin|slope| on every periodic gait (the energy identity), so the last stable slope gives the
+smallest COT of passive walking.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import sys
+import time
+from types import SimpleNamespace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxwalk import periodic
+from jaxwalk import step_map as sm
+from jaxwalk.events import count_steps
+from jaxwalk.params import WalkerConfig, WalkerParams
+from jaxwalk.simulate import FATAL, describe_status, make_state, simulate_adaptive
+
+SECONDS_PER_STEP = 0.9  # horizon per requested step [s] (default periods 0.72-0.76 s at -1 deg)
+WALK_OUT_DT = 0.01  # [s] output interval of the batched walks (enough to count heel strikes)
+
+
+def follow_gait(p: WalkerParams, config: WalkerConfig, slopes_deg, x0=None, stream=None) -> list[dict]:
+    """Periodic gaits along ``slopes_deg`` (ordered as given), each solved from the previous one.
+
+    Args:
+        p: parameters (its slope is replaced); config: static configuration.
+        slopes_deg: slopes [deg], paper sign (e.g. ``np.linspace(-1, -0.3, 15)``).
+        x0: guess for the first slope (default :func:`jaxwalk.periodic.section_guess`).
+        stream: progress output (default stderr; ``False`` for none).
+    Returns:
+        one dict per slope: ``slope_deg``, ``converged``, ``residual``, ``spectral_radius``,
+        ``multipliers`` (complex array), ``stability`` (text), ``period``, ``advance``, ``cot``,
+        ``x`` (the fixed point). After a failed solve the next slope restarts from the last converged
+        gait.
+    """
+    stream = sys.stderr if stream is None else stream
+    x = periodic.section_guess(p.replace(slope=math.radians(slopes_deg[0])), config) if x0 is None else x0
+    out = []
+    start = time.perf_counter()
+    for k, s in enumerate(slopes_deg):
+        q = p.replace(slope=math.radians(float(s)))
+        g = periodic.solve(q, config, x)
+        rec = dict(
+            slope_deg=float(s),
+            converged=bool(g.converged),
+            residual=float(g.residual),
+            spectral_radius=float(g.spectral_radius),
+            multipliers=np.asarray(g.multipliers),
+            stability=g.stability() if bool(g.converged) else "not converged",
+            period=float(g.period),
+            advance=float(g.advance),
+            cot=float(g.cot),
+            x=np.asarray(g.x),
+        )
+        out.append(rec)
+        if rec["converged"]:
+            x = g.x
+        if stream:
+            el = time.perf_counter() - start
+            print(
+                f"[{config.knee} gait {k + 1}/{len(slopes_deg)}] slope {s:+.3f} deg: "
+                f"{'converged' if rec['converged'] else 'NOT converged'}, |lambda|max "
+                f"{rec['spectral_radius']:.4f}, COT {rec['cot']:.5f} ({el:.0f} s)",
+                file=stream,
+                flush=True,
+            )
+    return out
+
+
+@functools.cache
+def _walker(config: WalkerConfig, n_out: int):
+    """jit(vmap) of an adaptive walk over (slope, q0, qd0), compiled once per (config, n_out)."""
+
+    def one(p, slope, q, qd):
+        return simulate_adaptive(p.replace(slope=slope), make_state(q, qd), config, n_out, WALK_OUT_DT)
+
+    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0)))
+
+
+def section_states_to_q(xs, p: WalkerParams, config: WalkerConfig, slopes_deg):
+    """(q0, qd0) arrays (n, 6) of section states ``xs`` (n, 10), each on its own slope."""
+    qs, qds = [], []
+    for s, x in zip(np.asarray(slopes_deg, float), np.asarray(xs), strict=True):
+        q, qd = sm.full_state(jnp.asarray(x), p.replace(slope=math.radians(s)), config.knee)
+        qs.append(np.asarray(q))
+        qds.append(np.asarray(qd))
+    return np.stack(qs), np.stack(qds)
+
+
+def walk_slopes(p: WalkerParams, config: WalkerConfig, slopes_deg, q0, qd0, n_steps: int = 100) -> list[dict]:
+    """The paper's protocol: steps walked (out of ``n_steps``) on each slope, batched with vmap.
+
+    Args:
+        p: parameters (slope replaced per member).
+        slopes_deg: (n,) slopes [deg].
+        q0, qd0: (n, 6) start states (e.g. from :func:`section_states_to_q` of each slope's
+            predecessor's periodic gait).
+        n_steps: steps to walk; horizon ``n_steps * SECONDS_PER_STEP``.
+    Returns:
+        one dict per slope: ``slope_deg``, ``steps`` (walked, capped at ``n_steps``), ``stable``
+        (``steps >= n_steps`` and no fall), ``status`` (text: "ok" or why it fell and when).
+    """
+    slopes = jnp.deg2rad(jnp.asarray(slopes_deg, jnp.float64))
+    n_out = int(math.ceil(n_steps * SECONDS_PER_STEP / WALK_OUT_DT))
+    traj = _walker(config, n_out)(p, slopes, jnp.asarray(q0), jnp.asarray(qd0))
+    traj = jax.tree.map(np.asarray, traj)
+    out = []
+    for i, s in enumerate(np.asarray(slopes_deg, float)):
+        st, t = traj.status[i], traj.t[i]
+        fatal = (st & FATAL) != 0
+        cut = int(np.argmax(fatal)) + 1 if fatal.any() else len(st)
+        steps = min(n_steps, count_steps(SimpleNamespace(t=t[:cut], grf=traj.grf[i, :cut])))
+        if fatal.any():
+            status = f"fell at step {steps + 1} ({describe_status(int(st[-1]))}, t = {t[cut - 1]:.2f} s)"
+        else:
+            status = "ok" if steps >= n_steps else f"walked only {steps} steps in {t[-1]:.0f} s"
+        out.append(
+            dict(
+                slope_deg=float(s),
+                steps=int(steps),
+                stable=bool(steps >= n_steps and not fatal.any()),
+                status=status,
+            )
+        )
+    return out
+
+
+def last_stable(records: list[dict], key: str = "stable") -> dict | None:
+    """The record of the shallowest slope before the first unstable one (slopes ordered steep to flat)."""
+    last = None
+    for r in records:
+        if not r[key]:
+            break
+        last = r
+    return last
+
+
+def loss_of_stability(gaits: list[dict]) -> dict:
+    """Where the followed periodic gait first loses stability (spectral radius crossing 1).
+
+    Returns:
+        dict ``slope_deg`` (linear interpolation of the crossing between the bracketing slopes, or
+        None if it stays stable / is never stable), ``last_stable_deg``, ``how`` (the stability text of
+        the first unstable gait), ``cot`` (sin|slope| at the crossing).
+    """
+    prev = None
+    for g in gaits:
+        if not g["converged"]:
+            how = f"the periodic gait was lost at {g['slope_deg']:+.3f} deg (Newton did not converge)"
+            return dict(
+                slope_deg=None, last_stable_deg=prev["slope_deg"] if prev else None, how=how, cot=None
+            )
+        if g["spectral_radius"] >= 1.0:
+            if prev is None:
+                return dict(slope_deg=None, last_stable_deg=None, how=g["stability"], cot=None)
+            a, b = prev["spectral_radius"], g["spectral_radius"]
+            s = prev["slope_deg"] + (1.0 - a) / (b - a) * (g["slope_deg"] - prev["slope_deg"])
+            return dict(
+                slope_deg=s,
+                last_stable_deg=prev["slope_deg"],
+                how=g["stability"],
+                cot=abs(math.sin(math.radians(s))),
+            )
+        prev = g
+    how = "stable over the whole range" if prev else "no converged gait"
+    return dict(slope_deg=None, last_stable_deg=prev["slope_deg"] if prev else None, how=how, cot=None)

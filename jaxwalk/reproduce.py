@@ -1,0 +1,547 @@
+"""``jaxwalk reproduce``: the paper's Figs. 3-8 and a REPORT.md of every claim, side by side.
+
+What runs (``--quick`` in brackets; the quick run is for CI and checks that every figure and every
+report row is produced, at reduced resolution):
+
+1. Figs. 3-4 (the four-bar and d theta_k / d theta_t): autodiff, closed form, the paper's procedure.
+2. Walks of both walkers at -1 deg from the initial state, 10 s [4 s] (13 [5] steps), output every
+   5 ms: Figs. 5-6, and the Fig. 7 descriptors averaged over the last 4 [2] complete steps.
+3. Periodic gaits of both walkers at -1 deg (Newton on the step map), Floquet multipliers and the energy
+   identity [skipped: the four-bar solver alone compiles for several minutes].
+4. Fig. 8: slope continuation of the periodic gaits (full run) and the paper's protocol, steps walked
+   out of 100 [10] on each slope, all slopes of a knee in one vmapped call, each slope started from the
+   previous slope's periodic gait (full) [from the -1 deg initial state].
+
+Every row of REPORT.md is built from a measured value; a value that was not computed (``--quick``) says
+so instead of a number.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+KNEES = ("pin", "fourbar")
+LABEL = {"pin": "JK", "fourbar": "4B"}
+FIG_NAMES = (
+    "fig3_fourbar.png",
+    "fig4_dthetak_dthetat.png",
+    "fig5_phase.png",
+    "fig6_knee.png",
+    "fig7_descriptors.png",
+    "fig8_slopes.png",
+)
+#: the claims REPORT.md has a row for (the tests check that each one is there)
+CLAIMS = (
+    "Fig. 4 singularity",
+    "Fig. 5 gait shape",
+    "Fig. 6 knee timing",
+    "Fig. 7a forward velocity",
+    "Fig. 7b step length",
+    "Fig. 7c damped energy per step",
+    "Fig. 7d swing foot clearance",
+    "Fig. 7e GRF peak",
+    "Fig. 7f elastic energy",
+    "GRF peak -64 %",
+    "elastic energy > 2x",
+    "last stable slope JK -0.52 deg",
+    "last stable slope 4B -0.39 deg",
+    "COT gain 22 %",
+)
+
+
+def settings(quick: bool) -> SimpleNamespace:
+    """Resolution of a full or quick run."""
+    if quick:
+        return SimpleNamespace(
+            walk_s=4.0, steady_last=2, periodic=False, slopes=np.array([-1.0, -0.6, -0.3]), walk_n=10
+        )
+    return SimpleNamespace(
+        walk_s=10.0,
+        steady_last=4,
+        periodic=True,
+        slopes=np.round(np.arange(-1.0, -0.149, 0.05), 3),
+        walk_n=100,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# computations
+# ---------------------------------------------------------------------------------------------
+
+
+def knee_numbers(p) -> dict:
+    """Fig. 4 at full extension: autodiff, closed form, the paper's procedure (1 deg and 0.01 deg)."""
+    from jaxwalk import plots
+
+    out = dict(
+        autodiff=float(plots.rate_autodiff(0.0, p)), closed_form=float(plots.rate_closed_form_at_extension(p))
+    )
+    for step in (1.0, 0.01):
+        phi, rate = plots.rate_paper_procedure(plots.paper_grid(step, (-2.0, 2.0)), p)
+        out[f"paper_procedure_{step:g}deg"] = float(rate[np.argmin(np.abs(phi))])
+    return out
+
+
+def walk_descriptors(knee: str, t_final: float, last: int, stream) -> dict:
+    """Walk ``t_final`` seconds at -1 deg from the initial state; descriptors, events, the trajectory."""
+    from jaxwalk import events, initial, presets
+    from jaxwalk.cli import simulate_chunked
+    from jaxwalk.gait import steady_state, step_descriptors
+    from jaxwalk.params import WalkerConfig
+
+    p = presets.default_params(-1.0)
+    cfg = WalkerConfig(knee=knee)
+    traj = simulate_chunked(p, initial.initial_state(p, knee), cfg, t_final, knee, stream)
+    ns = SimpleNamespace(**traj)
+    d = step_descriptors(ns, float(p.weight()))
+    recs = events.step_events(ns)
+    swing_to_knee = [r["knee_strike"] - r["start"] for r in recs[-last:] if np.isfinite(r["knee_strike"])]
+    return dict(
+        p=p,
+        traj=traj,
+        strikes=events.heel_strikes(ns),
+        per_step=d,
+        steady=steady_state(d, last),
+        n_steps=events.count_steps(ns),
+        knee_strike_after=float(np.mean(swing_to_knee)) if swing_to_knee else float("nan"),
+        fell=bool(int(traj["status"][-1]) & ~1),
+    )
+
+
+def periodic_numbers(knee: str, stream) -> dict:
+    """Periodic gait of the default walker at -1 deg (summary dict of :mod:`jaxwalk.cli_gait`)."""
+    from jaxwalk import periodic, presets
+    from jaxwalk.cli_gait import gait_summary
+    from jaxwalk.params import WalkerConfig
+
+    p = presets.default_params(-1.0)
+    cfg = WalkerConfig(knee=knee)
+    print(f"[{knee}] periodic gait at -1 deg ...", file=stream, flush=True)
+    g = periodic.solve(p, cfg)
+    s = gait_summary(g, p, cfg, with_descriptors=True)
+    s["gait"] = g
+    return s
+
+
+def slope_study(knee: str, slopes, n_steps: int, gait0, stream) -> dict:
+    """Fig. 8 for one knee: followed periodic gaits (if ``gait0``) and steps walked per slope."""
+    from jaxwalk import continuation, initial, presets
+    from jaxwalk.params import WalkerConfig
+
+    p = presets.default_params(-1.0)
+    cfg = WalkerConfig(knee=knee)
+    out = dict(slopes=np.asarray(slopes, float))
+    if gait0 is not None:
+        gaits = continuation.follow_gait(p, cfg, slopes, x0=gait0.x, stream=stream)
+        out["gaits"] = gaits
+        out["loss"] = continuation.loss_of_stability(gaits)
+        # each slope starts from the previous slope's periodic gait (the first from its own)
+        xs = [gaits[0]["x"]] + [g["x"] for g in gaits[:-1]]
+        q0, qd0 = continuation.section_states_to_q(xs, p, cfg, slopes)
+    else:
+        s0 = initial.initial_state(p, knee)
+        q0 = np.repeat(np.asarray(s0.q)[None], len(slopes), axis=0)
+        qd0 = np.repeat(np.asarray(s0.qd)[None], len(slopes), axis=0)
+    start = time.perf_counter()
+    print(
+        f"[{knee}] walking {n_steps} steps on {len(slopes)} slopes (one vmapped call) ...",
+        file=stream,
+        flush=True,
+    )
+    out["walks"] = continuation.walk_slopes(p, cfg, slopes, q0, qd0, n_steps)
+    out["walk_s"] = time.perf_counter() - start
+    out["last_stable_walk"] = continuation.last_stable(out["walks"])
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# figures 7 and 8
+# ---------------------------------------------------------------------------------------------
+
+FIG7_PANELS = (  # (descriptor, title, unit, scale)
+    ("speed", "(a) forward velocity", "m/s", 1.0),
+    ("length", "(b) step length", "m", 1.0),
+    ("damped", "(c) damped energy per step", "J", 1.0),
+    ("clearance", "(d) swing foot clearance", "mm", 1e3),
+    ("grf", "(e) GRF peaks: raw / loading", "N", 1.0),
+    ("elastic", "(f) mean kneecap elastic energy", "mJ", 1e3),
+)
+
+
+def fig7(walks: dict):
+    """Paper Fig. 7: bar charts of the steady-state descriptors, JK vs 4B (mean +- std over steps)."""
+    from jaxwalk import plots
+
+    fig = plots.new_figure((9.0, 5.0))
+    axes = fig.subplots(2, 3)
+    for ax, (name, title, unit, scale) in zip(axes.ravel(), FIG7_PANELS, strict=True):
+        if name == "grf":
+            for j, key in enumerate(("grf_raw", "grf_loading")):
+                for i, knee in enumerate(KNEES):
+                    m, s = walks[knee]["steady"][key]
+                    ax.bar(3 * j + i, m, yerr=s, color=plots.KNEE_COLOURS[knee], alpha=1.0 - 0.4 * j)
+            ax.set_xticks([0.5, 3.5], ["raw", "loading"])
+        else:
+            for i, knee in enumerate(KNEES):
+                m, s = walks[knee]["steady"][name]
+                ax.bar(i, m * scale, yerr=s * scale, color=plots.KNEE_COLOURS[knee])
+            ax.set_xticks([0, 1], [LABEL[k] for k in KNEES])
+        ax.set_title(title, fontsize=9)
+        ax.set_ylabel(unit)
+    return fig
+
+
+def fig8(studies: dict):
+    """Paper Fig. 8: steps walked vs slope (and, when followed, the spectral radius), with COT."""
+    from jaxwalk import plots
+
+    has_gaits = all("gaits" in s for s in studies.values())
+    fig = plots.new_figure((6.5, 5.5 if has_gaits else 3.2))
+    axes = fig.subplots(2 if has_gaits else 1, 1, squeeze=False)[:, 0]
+    for knee, s in studies.items():
+        sl = [w["slope_deg"] for w in s["walks"]]
+        axes[0].plot(
+            sl, [w["steps"] for w in s["walks"]], "o-", color=plots.KNEE_COLOURS[knee], label=LABEL[knee]
+        )
+        if has_gaits:
+            g = [(r["slope_deg"], r["spectral_radius"]) for r in s["gaits"] if r["converged"]]
+            if g:
+                axes[1].plot(*zip(*g, strict=True), "o-", color=plots.KNEE_COLOURS[knee], label=LABEL[knee])
+    axes[0].set_ylabel("steps walked")
+    axes[0].legend()
+    if has_gaits:
+        axes[1].axhline(1.0, color="k", lw=0.8, ls="--")
+        axes[1].set_ylabel("largest |Floquet multiplier|")
+    ax = axes[-1]
+    ax.set_xlabel("slope [deg]")
+    top = axes[0].secondary_xaxis(
+        "top",
+        functions=(
+            lambda a: np.sin(np.deg2rad(np.abs(a))),
+            lambda c: -np.rad2deg(np.arcsin(np.clip(c, 0, 1))),
+        ),
+    )
+    top.set_xlabel("COT = sin|slope|")
+    return fig
+
+
+# ---------------------------------------------------------------------------------------------
+# the report
+# ---------------------------------------------------------------------------------------------
+
+
+def _fmt(v, spec=".3g"):
+    return "not computed" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+
+def _ratio(walks, key):
+    a, b = walks["pin"]["steady"][key][0], walks["fourbar"]["steady"][key][0]
+    return b / a if a else float("nan")
+
+
+def report_rows(r: dict) -> list[dict]:
+    """One row per claim in :data:`CLAIMS`: paper, jaxwalk, agreement, why."""
+    kn, w, quick = r["knee"], r["walks"], r["quick"]
+    per = r.get("periodic", {})
+    rows = []
+
+    def row(claim, paper, ours, agree, why):
+        rows.append(dict(claim=claim, paper=paper, jaxwalk=ours, agreement=agree, why=why))
+
+    row(
+        "Fig. 4 singularity",
+        "|d theta_k / d theta_t| = 0 at theta_k = 0 (locally zero knee stiffness at heel strike)",
+        f"mechanism: {kn['autodiff']:.4f} (autodiff) = {kn['closed_form']:.4f} ((b4 - b3)/b4); the paper's "
+        f"finite differences of eq. (7): {kn['paper_procedure_1deg']:.4f} (1 deg grid), "
+        f"{kn['paper_procedure_0.01deg']:.2e} (0.01 deg grid)",
+        "no",
+        "the zero is an artefact of eq. (7): its atan2 has a branch cut exactly at phi = 0 for b3 < b4, "
+        "and a central difference across it gives ~h/pi; the mechanism's rate there is finite, non-zero.",
+    )
+    walked = {k: w[k]["n_steps"] for k in KNEES}
+    if per:
+        ours = "; ".join(
+            f"{LABEL[k]}: periodic gait residual {per[k]['residual']:.1e}, spectral radius "
+            f"{per[k]['spectral_radius']:.3f} ({per[k]['stability']})"
+            for k in KNEES
+        )
+        ok = all(per[k]["converged"] and per[k]["spectral_radius"] < 1 for k in KNEES)
+    else:
+        ours = "; ".join(f"{LABEL[k]}: walked {walked[k]} steps from the initial state" for k in KNEES)
+        ok = all(not w[k]["fell"] for k in KNEES)
+    row(
+        "Fig. 5 gait shape",
+        "closed phase portraits of theta_f and theta_t: a stable periodic gait for both knees at -1 deg",
+        ours + " (fig5_phase.png)",
+        "yes" if ok else "no",
+        "compared by shape only (the paper gives no numbers); stability is checked exactly by the Floquet "
+        "multipliers in the full run." + (" Quick run: walks only." if quick else ""),
+    )
+    ds = {k: w[k]["steady"]["double_stance"][0] for k in KNEES}
+    per_s = {k: w[k]["steady"]["period"][0] for k in KNEES}
+    ks = {k: w[k]["knee_strike_after"] for k in KNEES}
+    timing_ok = all(abs(per_s[k] - 0.75) < 0.1 and abs(ks[k] - 0.5) < 0.1 for k in KNEES)
+    row(
+        "Fig. 6 knee timing",
+        "swing 0.75 s, knee strike ~0.5 s into the swing, no double stance",
+        "; ".join(
+            f"{LABEL[k]}: step {per_s[k]:.3f} s, knee strike {ks[k]:.3f} s after heel strike, double stance "
+            f"{100 * ds[k]:.2f} %"
+            for k in KNEES
+        ),
+        "yes" if timing_ok else "partly",
+        "set A (scaled to 6 kg, 0.6 m) was chosen by this timing (PARAMETERS.md); double stance is the "
+        "compliant contact's impact overlap only.",
+    )
+    fig7_claims = (
+        ("Fig. 7a forward velocity", "speed", "almost identical for JK and 4B", "m/s", 1.0),
+        ("Fig. 7b step length", "length", "almost identical for JK and 4B", "m", 1.0),
+        ("Fig. 7c damped energy per step", "damped", "almost identical for JK and 4B", "J", 1.0),
+        ("Fig. 7d swing foot clearance", "clearance", "smaller for 4B", "mm", 1e3),
+        ("Fig. 7e GRF peak", "grf_loading", "4B 64 % below JK", "N", 1.0),
+        ("Fig. 7f elastic energy", "elastic", "4B more than twice JK", "mJ", 1e3),
+    )
+    for claim, key, paper, unit, sc in fig7_claims:
+        a, b = w["pin"]["steady"][key][0] * sc, w["fourbar"]["steady"][key][0] * sc
+        rat = b / a if a else float("nan")
+        if key in ("speed", "length", "damped"):
+            agree = "yes" if abs(rat - 1) < 0.05 else "partly" if abs(rat - 1) < 0.15 else "no"
+            why = "both legs have the same mass distribution at full extension (tested): the pendulum "
+            why += "dynamics match."
+            why = why if agree == "yes" else why + " The knee transmission changes the swing."
+        elif key == "clearance":
+            agree = "yes" if 0 < b < a else "partly" if b < a else "no"
+            why = "the four-bar's moving ICR changes the swing leg's effective length; clearances are "
+            why += "fractions of a millimetre."
+            if b <= 0:
+                why += (
+                    " The 4B swing foot passes below ground level: its contact is switched off while its "
+                    "knee is flexed (the scuffing rule of rigid passive walkers, README), which the rigid "
+                    "model's foot would not need."
+                )
+        elif key == "grf_loading":
+            raw = _ratio(w, "grf_raw")
+            agree = "yes" if abs(rat - 0.36) < 0.15 else "partly" if rat < 1 else "no"
+            why = (
+                f"raw impact peak ratio {raw:.2f}; compliant contact spreads the heel-strike impulse over "
+                "~1 ms, so neither peak is the rigid model's post-impact multiplier (see the GRF row)."
+            )
+        else:
+            agree = "yes" if rat > 2 else "partly" if rat > 1 else "no"
+            why = "the 4B kneecap acts on phi, which moves (b4 - b3)/b4 = 0.57 times as fast as theta_t at "
+            why += "full extension: the same k, c make a softer effective stop."
+        row(claim, paper, f"JK {a:.4g} {unit}, 4B {b:.4g} {unit} (4B/JK = {rat:.2f})", agree, why)
+    raw, load = _ratio(w, "grf_raw"), _ratio(w, "grf_loading")
+    row(
+        "GRF peak -64 %",
+        "4B peak GRF 64 % below JK (rigid contact: the normal multiplier right after heel strike)",
+        f"raw (impact) peak {100 * (raw - 1):+.0f} %, loading peak {100 * (load - 1):+.0f} %",
+        "yes" if abs(load - 0.36) < 0.15 else "partly" if load < 1 else "no",
+        "jaxwalk's contact is compliant (Hunt-Crossley, k = 1e7 N/m^1.5): the raw peak grows with stiffness "
+        "and the loading peak (after the impact compression) is sampled coarsely and does not yet converge "
+        "with stiffness (benchmarks/README.md); the paper's rigid impact sets its peak by the knee "
+        "hyperextending into the kneecap damper, which the smooth contact softens for both knees alike.",
+    )
+    el = _ratio(w, "elastic")
+    row(
+        "elastic energy > 2x",
+        "4B stores more than twice JK's mean kneecap elastic energy",
+        f"4B/JK = {el:.2f}",
+        "yes" if el > 2 else "partly" if el > 1 else "no",
+        "same kneecap k, c on both knees; the four-bar's transmission makes the 4B stop softer.",
+    )
+    st = r["slopes"]
+    for k, paper_deg in (("pin", -0.52), ("fourbar", -0.39)):
+        s = st[k]
+        lw = s["last_stable_walk"]
+        ours = f"paper protocol ({s['n_steps']} steps): " + (
+            f"{lw['slope_deg']:+.2f} deg" if lw else "none stable"
+        )
+        ours += f" on slopes {s['slopes'][0]:+.2f}..{s['slopes'][-1]:+.2f} deg"
+        val = lw["slope_deg"] if lw else None
+        if "loss" in s:
+            lo = s["loss"]
+            ours += f"; Floquet: {_fmt(lo['slope_deg'], '+.3f')} deg ({lo['how']})"
+            if lo["slope_deg"] is not None:
+                val = lo["slope_deg"]
+        if quick or val is None:
+            agree = "not computed" if quick else "no"
+        else:
+            agree = "yes" if abs(val - paper_deg) < 0.05 else "partly" if abs(val - paper_deg) < 0.2 else "no"
+        row(
+            f"last stable slope {LABEL[k]} {paper_deg} deg",
+            f"{paper_deg} deg (COT {math.sin(math.radians(-paper_deg)):.4f})",
+            ours,
+            agree,
+            "quick run: few steps and slopes, not a stability test. "
+            if quick
+            else ""
+            + "The default parameter set is the lab's set A (the paper does not say which it used) and the "
+            "contact is compliant; both move the stability boundary.",
+        )
+
+    def shallowest(k):
+        s = st[k]
+        if "loss" in s and s["loss"]["slope_deg"] is not None:
+            return s["loss"]["slope_deg"]
+        lw = s["last_stable_walk"]
+        return lw["slope_deg"] if lw else None
+
+    a, b = shallowest("pin"), shallowest("fourbar")
+    if a is None or b is None or quick:
+        gain, agree = None, "not computed"
+    else:
+        ca, cb = math.sin(math.radians(-a)), math.sin(math.radians(-b))
+        gain = 100 * (ca - cb) / ca
+        agree = "yes" if abs(gain - 22) < 5 else "partly" if gain > 0 else "no"
+    row(
+        "COT gain 22 %",
+        "minimum COT 0.009 (JK) -> < 0.007 (4B): 22 %",
+        "not computed (quick run)" if gain is None else f"{gain:+.0f} %",
+        agree,
+        "follows from the two last stable slopes above (COT = sin|slope| on a periodic gait; jaxwalk checks "
+        "that identity on its periodic gaits).",
+    )
+    return rows
+
+
+def write_report(path: Path, r: dict, rows: list[dict]) -> None:
+    """REPORT.md: the claim table, then the numbers behind it."""
+    lines = [
+        "# jaxwalk reproduction of the four-bar knees paper",
+        "",
+        f"Run: `jaxwalk reproduce{' --quick' if r['quick'] else ''}`, {r['date']}, {r['wall_s']:.0f} s on "
+        f"{r['device']}; jaxwalk {r['version']} ({r['git_revision'] or 'no git revision'}).",
+        "Default walker: the lab's set A scaled to 6 kg and 0.6 m, Table I knee, compliant Hunt-Crossley "
+        "contact, push-only kneecap (README). Agreement: yes / partly / no / not computed.",
+        "",
+        "| claim | paper | jaxwalk | agreement | why they differ |",
+        "|---|---|---|---|---|",
+    ]
+    for x in rows:
+        lines.append(f"| {x['claim']} | {x['paper']} | {x['jaxwalk']} | {x['agreement']} | {x['why']} |")
+    lines += ["", "## Descriptors (steady state of the -1 deg walks: mean +- std over the last steps)", ""]
+    lines += ["| descriptor | JK | 4B |", "|---|---|---|"]
+    from jaxwalk.gait import DESCRIPTORS
+
+    for name in DESCRIPTORS:
+        a, b = (r["walks"][k]["steady"][name] for k in KNEES)
+        lines.append(f"| {name} | {a[0]:.5g} +- {a[1]:.2g} | {b[0]:.5g} +- {b[1]:.2g} |")
+    if r.get("periodic"):
+        lines += ["", "## Periodic gaits at -1 deg", "", "| | JK | 4B |", "|---|---|---|"]
+        for key in (
+            "residual",
+            "spectral_radius",
+            "stability",
+            "period",
+            "step_length",
+            "speed",
+            "cot",
+            "sin_slope",
+        ):
+            vals = [r["periodic"][k][key] for k in KNEES]
+            lines.append(
+                f"| {key} | "
+                + " | ".join(_fmt(v, ".6g") if not isinstance(v, str) else v for v in vals)
+                + " |"
+            )
+    lines += ["", "## Fig. 8 (steps walked per slope)", ""]
+    for k in KNEES:
+        s = r["slopes"][k]
+        lines.append(
+            f"- {LABEL[k]} ({s['walk_s']:.0f} s batched): "
+            + ", ".join(f"{x['slope_deg']:+.2f}: {x['steps']}" for x in s["walks"])
+        )
+        if "gaits" in s:
+            lines.append(
+                "  spectral radius: "
+                + ", ".join(
+                    f"{g['slope_deg']:+.2f}: {g['spectral_radius']:.3f}" for g in s["gaits"] if g["converged"]
+                )
+            )
+    lines += ["", "Figures: " + ", ".join(FIG_NAMES), ""]
+    path.write_text("\n".join(lines))
+
+
+# ---------------------------------------------------------------------------------------------
+# the command
+# ---------------------------------------------------------------------------------------------
+
+
+def add_reproduce(subparsers) -> None:
+    """Register ``jaxwalk reproduce``."""
+    parser = subparsers.add_parser(
+        "reproduce",
+        help="regenerate the paper's Figs. 3-8 and REPORT.md (paper vs jaxwalk, claim by claim)",
+        description="Regenerate paper Figs. 3-8 and write REPORT.md with the paper's value, jaxwalk's value "
+        "and their agreement for every claim. --quick is a reduced-resolution smoke run (CI).",
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path("out/reproduce"), help="output folder (out/reproduce)"
+    )
+    parser.add_argument("--quick", action="store_true", help="reduced resolution (minutes, for CI)")
+    parser.set_defaults(func=run_reproduce)
+
+
+def run_reproduce(args: argparse.Namespace) -> int:
+    """Handler of ``jaxwalk reproduce``."""
+    import datetime
+
+    import jax
+
+    import jaxwalk
+    from jaxwalk import plots, presets
+    from jaxwalk.cli import _atomic, _cut_at_fall, _enable_compilation_cache, _git_revision
+
+    _enable_compilation_cache()
+    cfg = settings(args.quick)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stream = sys.stderr
+    start = time.perf_counter()
+    p = presets.default_params(-1.0)
+
+    def save(name, fig):
+        with _atomic(out / name) as tmp:
+            plots.save(fig, tmp)
+
+    save(FIG_NAMES[0], plots.fig3_fourbar(p))
+    save(FIG_NAMES[1], plots.fig4_dthetak_dthetat(p))
+    r = dict(quick=args.quick, knee=knee_numbers(p))
+    r["walks"] = {k: walk_descriptors(k, cfg.walk_s, cfg.steady_last, stream) for k in KNEES}
+    runs = {k: (_cut_at_fall(v["traj"]), v["p"]) for k, v in r["walks"].items()}
+    save(FIG_NAMES[2], plots.fig5_phase(runs))
+    save(FIG_NAMES[3], plots.fig6_knee(runs, {k: v["strikes"] for k, v in r["walks"].items()}))
+    save(FIG_NAMES[4], fig7(r["walks"]))
+    if cfg.periodic:
+        r["periodic"] = {k: periodic_numbers(k, stream) for k in KNEES}
+    r["slopes"] = {}
+    for k in KNEES:
+        g0 = r["periodic"][k]["gait"] if cfg.periodic else None
+        s = slope_study(k, cfg.slopes, cfg.walk_n, g0, stream)
+        s["n_steps"] = cfg.walk_n
+        r["slopes"][k] = s
+    save(FIG_NAMES[5], fig8(r["slopes"]))
+    r.update(
+        wall_s=time.perf_counter() - start,
+        date=datetime.date.today().isoformat(),
+        device=f"{jax.devices()[0].platform} x{jax.device_count()}",
+        version=jaxwalk.__version__,
+        git_revision=_git_revision(),
+    )
+    rows = report_rows(r)
+    with _atomic(out / "REPORT.md") as tmp:
+        write_report(tmp, r, rows)
+    with _atomic(out / "report.json") as tmp:
+        tmp.write_text(json.dumps(dict(rows=rows, wall_s=r["wall_s"], quick=args.quick), indent=1))
+    print((out / "REPORT.md").read_text())
+    print(f"wrote {', '.join(FIG_NAMES)}, REPORT.md and report.json in {out} ({r['wall_s']:.0f} s)")
+    return 0

@@ -1,0 +1,22 @@
+"""``jaxwalk reproduce --quick`` writes every figure and a REPORT.md row for every claim."""
+
+import json
+
+from jaxwalk import cli, reproduce
+
+
+def test_reproduce_quick_writes_all_figures_and_every_claim(tmp_path, capsys):
+    out = tmp_path / "rep"
+    assert cli.main(["reproduce", "--quick", "--out", str(out)]) == 0
+    for name in reproduce.FIG_NAMES:
+        assert (out / name).stat().st_size > 5_000, name
+    text = (out / "REPORT.md").read_text()
+    rows = json.loads((out / "report.json").read_text())["rows"]
+    assert [r["claim"] for r in rows] == list(reproduce.CLAIMS)
+    for r in rows:
+        assert f"| {r['claim']} |" in text
+        assert r["agreement"] in ("yes", "partly", "no", "not computed")
+        assert r["paper"] and r["jaxwalk"] and r["why"]
+        assert "nan" not in r["jaxwalk"].lower(), r
+    # the quick run cannot decide the stability claims, and says so
+    assert {r["agreement"] for r in rows if r["claim"].startswith("last stable")} == {"not computed"}
