@@ -10,6 +10,8 @@ Commands:
     walk    simulate the walkers on a slope: progress, per-step table, paper Figs. 5 and 6, GIFs, npz
     gait    the periodic gait: fixed point, Floquet multipliers, energy identity, descriptors
     reproduce  paper Figs. 3-8 and REPORT.md, claim by claim (``--quick`` for CI)
+    sweep   many walkers at once (vmap, sharding, resumable results; TOML or flags)
+    optimize  gradient-based design of the four-bar (the ``optimize`` package; also python -m optimize)
 """
 
 from __future__ import annotations
@@ -519,7 +521,33 @@ def _add_reproduce(subparsers) -> None:
     add_reproduce(subparsers)
 
 
-SUBCOMMANDS: list[Callable] = [_add_knee, _add_params, _add_walk, _add_gait, _add_reproduce]
+def _add_sweep(subparsers) -> None:
+    from jaxwalk.cli_sweep import add_sweep
+
+    add_sweep(subparsers)
+
+
+def _add_optimize(subparsers) -> None:
+    # optimize/ is a separate top-level package built on jaxwalk (installed with it); the alias is
+    # registered lazily so jaxwalk never imports it unless the command is used
+    try:
+        from optimize.cli import add_optimize
+    except ModuleNotFoundError as e:  # a jaxwalk installed without the optimize package
+        if e.name != "optimize":
+            raise
+        return
+    add_optimize(subparsers)
+
+
+SUBCOMMANDS: list[Callable] = [
+    _add_knee,
+    _add_params,
+    _add_walk,
+    _add_gait,
+    _add_reproduce,
+    _add_sweep,
+    _add_optimize,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:
