@@ -237,10 +237,11 @@ def split_cpu(n: int | None) -> None:
     """Expose the CPU as ``n`` host devices (default ``os.cpu_count()``) so that chunks use every core.
 
     A single CPU device runs a batched simulation on one core (its small per-member operations do not
-    use XLA's intra-op threads): two forced host devices on a 2-core machine give 1.9x
-    (benchmarks/sweep.py). Sets ``--xla_force_host_platform_device_count`` in ``XLA_FLAGS``, which
-    takes effect only if JAX has not started its backend yet (true when the command starts) and is
-    left alone when the user's XLA_FLAGS already set it.
+    use XLA's intra-op threads): two forced host devices on a 2-core machine gave 1.91x with the
+    second core free (benchmarks/sweep.py; nothing when other work keeps it busy). Sets
+    ``--xla_force_host_platform_device_count`` in ``XLA_FLAGS``, which takes effect only if JAX has
+    not started its backend yet (true when the command starts) and is left alone when the user's
+    XLA_FLAGS already set it.
     """
     n = (os.cpu_count() or 1) if n is None else n
     flags = os.environ.get("XLA_FLAGS", "")
