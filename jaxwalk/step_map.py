@@ -27,8 +27,12 @@ from jaxwalk.simulate import _advance, make_state, prepare, simulate_states
 from jaxwalk.walker import stiff_jacobian
 
 N_REDUCED = 10
-SAVE_EVERY = 10  # integration steps per sample searched for the touchdown
-N_SAMPLES = 900  # samples searched: 0.9 s at dt = 1e-4 (default steps take 0.72-0.76 s)
+# Every integration step is a sample searched for the touchdown, so the final (event) step is at most
+# two integration steps long: with 10 steps per sample it was up to 1 ms, and the map jumped by that
+# step's local error whenever the touchdown moved into the next sample (measured: central differences
+# of the period in the slope 4e-3 off the implicit derivative at h = 1e-4 rad, noisy below).
+SAVE_EVERY = 1
+N_SAMPLES = 9000  # samples searched: 0.9 s at dt = 1e-4 (default steps take 0.72-0.76 s)
 T_MIN = 0.3  # [s] the swing foot leaves the ground and flexes first: ignore earlier crossings
 EVENT_NEWTON = 6  # Newton iterations on the sub-step length locating the touchdown
 _SWAP = jnp.array([0, 1, 4, 5, 2, 3])
