@@ -1,0 +1,186 @@
+"""``python -m optimize`` (and ``jaxwalk optimize`` via :func:`add_optimize`): design the four-bar knee.
+
+Settings come from a TOML file (``--config``, sections ``walker``, ``bounds``, ``objective``,
+``loop``, ``report``; see ``examples/optimize.toml``) and/or flags, flags winning. Writes into
+``--out``: ``log.jsonl`` (one line per iteration), ``result.json`` (the best design, the verification
+of Table I and of the optimum), ``report.md`` (the comparison table) and ``convergence.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+DEFAULTS = {
+    "walker": {"param_set": "A", "slope_deg": -1.0},
+    "bounds": {},
+    "objective": {},
+    "loop": {},
+    "report": {"out": "optimize_out", "verify": True, "walk_steps": 100, "slopes_deg": None},
+}
+
+
+def _flag_overrides(args) -> dict:
+    over = {
+        ("walker", "slope_deg"): args.slope_deg,
+        ("walker", "param_set"): args.param_set,
+        ("loop", "max_iters"): args.iters,
+        ("loop", "learning_rate"): args.lr,
+        ("objective", "w_impact"): args.w_impact,
+        ("objective", "w_efficiency"): args.w_efficiency,
+        ("objective", "w_stability"): args.w_stability,
+        ("objective", "rho_max"): args.rho_max,
+        ("report", "out"): args.out,
+        ("report", "slopes_deg"): args.slopes_deg,
+        ("report", "walk_steps"): args.walk_steps,
+    }
+    if args.no_verify:
+        over[("report", "verify")] = False
+    return {k: v for k, v in over.items() if v is not None}
+
+
+def settings(args) -> dict:
+    """Merged settings: defaults < TOML < flags (ValueError naming an unknown section or key)."""
+    cfg = {k: dict(v) for k, v in DEFAULTS.items()}
+    if args.config:
+        with open(args.config, "rb") as f:
+            toml = tomllib.load(f)
+        for sec, vals in toml.items():
+            if sec not in cfg:
+                raise ValueError(f"{args.config}: unknown section [{sec}] (known: {', '.join(cfg)})")
+            cfg[sec].update(vals)
+    for (sec, key), v in _flag_overrides(args).items():
+        cfg[sec][key] = v
+    return cfg
+
+
+def run_from_settings(cfg: dict, stream=sys.stderr) -> dict:
+    """Optimise, verify and write the outputs; returns the result dict (also in result.json)."""
+    import dataclasses
+
+    from jaxwalk.params import WalkerConfig
+    from jaxwalk.presets import default_params
+    from optimize import report
+    from optimize.loop import LoopSettings, run
+    from optimize.objectives import ObjectiveSpec, gait_guess
+    from optimize.params import DesignBounds, make_parametrization
+
+    def known(cls, sec):
+        names = {f.name for f in dataclasses.fields(cls)}
+        bad = set(cfg[sec]) - names
+        if bad:
+            raise ValueError(f"[{sec}]: unknown keys {sorted(bad)} (known: {sorted(names)})")
+        return {k: tuple(v) if isinstance(v, list) else v for k, v in cfg[sec].items()}
+
+    w = cfg["walker"]
+    base = default_params(float(w["slope_deg"]), w["param_set"])
+    config = WalkerConfig(knee="fourbar")
+    par = make_parametrization(base, DesignBounds(**known(DesignBounds, "bounds")))
+    spec = ObjectiveSpec.make(**known(ObjectiveSpec, "objective"))
+    loop_settings = LoopSettings(**known(LoopSettings, "loop"))
+    rep = cfg["report"]
+    out = Path(rep["out"])
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    print(f"[optimize] guess of the Table I gait at {w['slope_deg']} deg ...", file=stream, flush=True)
+    x0 = gait_guess(base, config)
+    res = run(base, config, par, spec, x0, settings=loop_settings, log_path=out / "log.jsonl", stream=stream)
+    first = res.history[0]
+    result = dict(
+        settings=cfg,
+        stop_reason=res.stop_reason,
+        optimisation_s=res.runtime_s,
+        iterations=len(res.history),
+        z=res.z.tolist(),
+        start=first,
+        best=next(h for h in res.history if np.allclose(h["z"], res.z)),
+    )
+    print(f"[optimize] stopped: {res.stop_reason} ({res.runtime_s:.0f} s)", file=stream, flush=True)
+    report.plot_convergence(res.history, out / "convergence.png")
+    if rep["verify"]:
+        slopes = rep["slopes_deg"]
+        x_start = np.asarray(res.history[0]["x"])
+        rows = {}
+        for name, z, xg in (("table_i", np.zeros(4), x_start), ("optimum", res.z, res.evaluation.gait.x)):
+            print(f"[optimize] verifying {name} ...", file=stream, flush=True)
+            rows[name] = report.verify(
+                z,
+                base,
+                par,
+                config,
+                xg,
+                spec=spec,
+                n_steps=int(rep["walk_steps"]),
+                slopes_deg=slopes,
+                stream=stream,
+            )
+        result["verification"] = rows
+        table = report.comparison_table(rows["table_i"], rows["optimum"])
+        (out / "report.md").write_text(table + "\n")
+        print(table, file=stream)
+    result["total_s"] = time.perf_counter() - t0
+    (out / "result.json").write_text(json.dumps(result, indent=1, default=_jsonable))
+    return result
+
+
+def _jsonable(v):
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, complex | np.complexfloating):
+        return [float(np.real(v)), float(np.imag(v))]
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    raise TypeError(f"not JSON serialisable: {type(v)}")
+
+
+def _add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--config", help="TOML settings file (see examples/optimize.toml)")
+    ap.add_argument("--slope-deg", type=float, help="design slope [deg], paper sign (default -1)")
+    ap.add_argument("--param-set", choices=("A", "B"), help="lab parameter set (default A)")
+    ap.add_argument("--iters", type=int, help="optimisation iterations (gradient evaluations)")
+    ap.add_argument("--lr", type=float, help="Adam learning rate in design units")
+    ap.add_argument("--w-impact", type=float, help="weight of the impact term")
+    ap.add_argument("--w-efficiency", type=float, help="weight of the spectral radius")
+    ap.add_argument("--w-stability", type=float, help="weight of the stability penalty")
+    ap.add_argument("--rho-max", type=float, help="spectral radius above which the penalty acts")
+    ap.add_argument("--out", help="output folder (default optimize_out)")
+    ap.add_argument("--slopes-deg", type=float, nargs="+", help="slopes of the verification continuation")
+    ap.add_argument("--walk-steps", type=int, help="steps of the plain verification walk (default 100)")
+    ap.add_argument("--no-verify", action="store_true", help="skip the verification and the comparison")
+
+
+def _main(args) -> int:
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from optimize.objectives import DesignFailure
+
+    try:
+        run_from_settings(settings(args))
+    except (ValueError, DesignFailure, OSError) as err:
+        print(f"optimize: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def add_optimize(subparsers) -> argparse.ArgumentParser:
+    """Register the ``optimize`` subcommand on an argparse ``subparsers`` (``set_defaults(func=...)``)."""
+    ap = subparsers.add_parser("optimize", help="gradient-based design of the four-bar knee (b1..b4)")
+    _add_arguments(ap)
+    ap.set_defaults(func=_main)
+    return ap
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m optimize", description=__doc__.splitlines()[0])
+    _add_arguments(ap)
+    return _main(ap.parse_args(argv))

@@ -1,0 +1,346 @@
+"""Design objectives on the periodic gait, and their gradients by the implicit function theorem.
+
+Every objective is a function of the design ``z`` (:mod:`optimize.params`) through the periodic gait
+x*(p(z)) of :func:`jaxwalk.periodic.periodic_gait` (a fixed point of the touchdown step map P):
+
+- **impact** (a): the smooth peak of the striking foot's normal force over the first
+  ``IMPACT_STEPS * dt`` (50 ms at dt = 1e-4) after the touchdown section, in body weights:
+  ``impact = T log(sum_k exp(F_n(t_k) / T)) / W`` with ``t_k = k dt`` (every fixed step of
+  :func:`jaxwalk.simulate.simulate_steps` from x*, the same dt as the step map), ``T = temperature * W``
+  (default 0.05 W ~ 3 N) and ``W`` the walker's weight. *Why this window*: the section is the instant
+  the swing foot reaches the ground, so the heel-strike spike (~10 W for Table I, 5 ms long) and the
+  rebound that follows (~1.5 W, ~35 ms later) both lie in it, and the spike is the largest force of
+  the whole step (mid-stance carries ~1 W); the rest of the step adds 9x the simulation cost for
+  forces that never compete for the maximum. *Why this temperature*: with T = 0.05 W about five
+  samples (0.1 ms apart) of the spike lie within T of its top, so the sum does not depend on where the
+  sample grid falls on the spike (the sampled maximum alone moves by ~0.1 N as the design shifts the
+  touchdown against the grid), while the log-sum-exp exceeds the sampled maximum by only ~2 T. The
+  spike's height is a property of the compliant contact (it grows without bound as k_ground -> inf),
+  so designs are compared at fixed contact parameters.
+- **efficiency** (b): COT = sin|slope| on every passive periodic gait, so a design is more efficient
+  if it walks stably on a shallower slope. The proxy (the issue's fallback) is the spectral radius
+  rho = max |lambda_i| of the step map's Jacobian J at the design slope: a smaller rho keeps the gait
+  stable further towards flat ground. (Locating the slope where rho = 1 and differentiating it
+  implicitly would need a continuation in slope inside every evaluation: several periodic gaits per
+  iteration instead of one.)
+- **combined** (c): ``w_impact * impact + w_efficiency * rho + w_stability * relu(rho - rho_max)^2``;
+  the penalty keeps the optimiser away from the stability boundary. Geometric feasibility needs no
+  penalty: :mod:`optimize.params` maps every z into assembling linkages.
+
+**Gradients** (:func:`evaluate` with ``grad=True``): one forward-mode pass with 4 tangents, never a
+reverse pass through a rollout. With J at x* (Newton's last Jacobian, which
+:func:`jaxwalk.periodic.periodic_gait` returns with the multipliers) and ``P_p = dP/dp dp/dz`` (4
+tangents through one step map), ``dx*/dz = (I - J)^-1 P_p`` (the IFT); the impact's tangent is one
+4-tangent jvp of the 50 ms rollout along (dx*, dp). The spectral radius' tangent is
+``d|lambda| = Re(conj(lambda) w^H dJ v) / |lambda|`` (v, w^H: right / left eigenvectors with w^H v = 1),
+where ``dJ v`` along a design direction is a second directional derivative of P: a jvp (along
+(dx*_i, dp_i), 4 tangents) of the jvp along Re v, Im v (2 tangents). Computing J through autodiff of
+the multipliers instead (``jax.jvp`` of ``periodic_gait(differentiable_multipliers=True)``) would
+differentiate the whole 10-column Jacobian: 40 second-order tangent pairs instead of 8.
+
+The plain objectives (:func:`impact_objective`, :func:`efficiency_objective`,
+:func:`combined_objective`) are pure, traceable functions of (z, x0, base) for readers and for
+``jax.jvp`` (the impact one needs first derivatives of the map only); the optimiser uses
+:func:`evaluate`, which computes the value and the gradient above in one jitted call.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxwalk import periodic
+from jaxwalk import step_map as sm
+from jaxwalk.params import WalkerConfig, WalkerParams
+from jaxwalk.periodic import PeriodicGait, periodic_gait
+from jaxwalk.simulate import make_state, prepare, simulate_steps
+from optimize.params import N_DESIGN, Parametrization
+
+IMPACT_STEPS = 500  # fixed steps after the touchdown section in the impact window (50 ms at dt = 1e-4)
+
+#: Workaround, to be removed once jaxwalk.step_map gates its touchdown search on the swing knee.
+#: step_record takes the first downward crossing of the swing foot's lowest point after
+#: ``step_map.T_MIN`` = 0.3 s as the touchdown. The default four-bar walker's swing foot passes 0.18 mm
+#: *through* the ground at t ~ 0.39 s (knee still flexed 0.12 rad, so the scuffing gate keeps it
+#: contact-free), and that crossing is taken for the touchdown: iterating the map from
+#: :func:`jaxwalk.periodic.section_guess` jumps by ~4 in the first step and falls within four, and
+#: Newton ends on a fallen state (measured on the Table I knee at -1 deg). Real touchdowns are at
+#: 0.71-0.76 s and the swing knee is extended from ~0.43 s, so while :func:`evaluate` traces, the
+#: search starts at TOUCHDOWN_T_MIN instead (a trace-time constant: compiled programs keep it).
+TOUCHDOWN_T_MIN = 0.55
+
+
+@contextlib.contextmanager
+def touchdown_search_from(t_min: float = TOUCHDOWN_T_MIN):
+    """While active, traces of :func:`jaxwalk.step_map.step_record` ignore crossings before ``t_min`` [s].
+
+    Restores ``jaxwalk.step_map.T_MIN`` on exit; never lowers it. Wrap the first call of any jitted
+    function that traces the step map (:func:`evaluate` does it itself).
+    """
+    old = sm.T_MIN
+    sm.T_MIN = max(old, t_min)
+    try:
+        yield
+    finally:
+        sm.T_MIN = old
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class ObjectiveSpec:
+    """Weights and smoothing of the combined objective (array leaves: changing them never recompiles).
+
+    Attributes:
+        w_impact: weight of the impact term (smooth peak normal force [body weights]).
+        w_efficiency: weight of the spectral radius at the design slope.
+        w_stability: weight of the penalty ``relu(rho - rho_max)^2``.
+        rho_max: spectral radius above which the penalty acts [-].
+        temperature: log-sum-exp temperature as a fraction of the weight [-].
+    """
+
+    w_impact: jax.Array = 1.0
+    w_efficiency: jax.Array = 1.0
+    w_stability: jax.Array = 100.0
+    rho_max: jax.Array = 0.9
+    temperature: jax.Array = 0.05
+
+    @classmethod
+    def make(cls, **kw) -> ObjectiveSpec:
+        """An ObjectiveSpec with float64 leaves (defaults for the fields not given)."""
+        vals = {f.name: f.default for f in dataclasses.fields(cls)} | kw
+        return cls(**{k: jnp.asarray(v, jnp.float64) for k, v in vals.items()})
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Evaluation:
+    """One design evaluated on its periodic gait (all arrays; the host checks ``ok``).
+
+    Attributes:
+        objective: combined objective [-]; impact: smooth peak (log-sum-exp) [body weights];
+        impact_max: largest sampled normal force in the window [body weights]; rho: spectral radius [-];
+        penalty: the stability penalty term [-].
+        gait: the :class:`jaxwalk.periodic.PeriodicGait` (its ``x`` warm-starts the next evaluation).
+        links: b1..b4 [m] (4,); theta_bt [rad].
+        ok: the gait converged and every value is finite.
+        grad: d objective / dz (4,) (NaN when not requested); grad_impact, grad_rho: the parts (4,).
+        dx_dz: d x* / dz (4, 10) (NaN when not requested): predicts the next design's gait.
+    """
+
+    objective: jax.Array
+    impact: jax.Array
+    impact_max: jax.Array
+    rho: jax.Array
+    penalty: jax.Array
+    gait: PeriodicGait
+    links: jax.Array
+    theta_bt: jax.Array
+    ok: jax.Array
+    grad: jax.Array
+    grad_impact: jax.Array
+    grad_rho: jax.Array
+    dx_dz: jax.Array
+
+
+def stance_force(x, p: WalkerParams, config: WalkerConfig, n_steps: int = IMPACT_STEPS):
+    """Normal force [N] of the striking foot (leg 1) at every fixed step of the impact window (n + 1,)."""
+    p = prepare(p, config)
+    q, qd = sm.full_state(x, p, config.knee)
+    traj = simulate_steps(p, make_state(q, qd), config, n_steps, 1)
+    return traj.grf[:, 0, 1]
+
+
+def soft_peak(force, temperature):
+    """``temperature * log(sum exp(force / temperature))``: a smooth maximum [units of force]."""
+    return temperature * jax.nn.logsumexp(force / temperature)
+
+
+def impact_of_gait(x, p: WalkerParams, config: WalkerConfig, spec: ObjectiveSpec):
+    """(smooth peak, sampled maximum) of the striking foot's normal force [body weights] from x*."""
+    w = p.weight()
+    f = stance_force(x, p, config) / w
+    return soft_peak(f, spec.temperature), jnp.max(f)
+
+
+def combine(impact, rho, spec: ObjectiveSpec):
+    """(objective, penalty) of the combined objective (c)."""
+    penalty = spec.w_stability * jax.nn.relu(rho - spec.rho_max) ** 2
+    return spec.w_impact * impact + spec.w_efficiency * rho + penalty, penalty
+
+
+# --- the plain objectives (pure functions of the design) ---------------------------------------
+
+
+def impact_objective(z, x0, base: WalkerParams, par: Parametrization, config: WalkerConfig, spec=None):
+    """Objective (a): smooth peak normal force [body weights] on the periodic gait of design ``z``.
+
+    Differentiable by ``jax.jvp`` (first derivatives of the step map only).
+    """
+    spec = ObjectiveSpec.make() if spec is None else spec
+    p = par.params(z, base)
+    gait = periodic_gait(x0, p, config)
+    return impact_of_gait(gait.x, p, config, spec)[0]
+
+
+def efficiency_objective(z, x0, base: WalkerParams, par: Parametrization, config: WalkerConfig):
+    """Objective (b): spectral radius of the periodic gait of design ``z`` at ``base.slope``.
+
+    ``jax.jvp`` of it differentiates the multipliers (``differentiable_multipliers``: second
+    derivatives of the map, all 10 columns); :func:`evaluate` computes the same derivative from 8
+    second-order tangents instead.
+    """
+    return periodic_gait(x0, par.params(z, base), config, differentiable_multipliers=True).spectral_radius
+
+
+def combined_objective(z, x0, base: WalkerParams, par: Parametrization, config: WalkerConfig, spec=None):
+    """Objective (c): :func:`combine` of (a) and (b) on one periodic gait."""
+    spec = ObjectiveSpec.make() if spec is None else spec
+    p = par.params(z, base)
+    gait = periodic_gait(x0, p, config, differentiable_multipliers=True)
+    return combine(impact_of_gait(gait.x, p, config, spec)[0], gait.spectral_radius, spec)[0]
+
+
+# --- value and gradient in one pass ------------------------------------------------------------
+
+
+def _tangents(z, base, par):
+    """Parameter tangents dp/dz_i as a WalkerParams pytree with a leading axis of 4."""
+    basis = jnp.eye(N_DESIGN)
+    return jax.vmap(lambda e: jax.jvp(lambda zz: par.params(zz, base), (z,), (e,))[1])(basis)
+
+
+def _rho_tangents(gait: PeriodicGait, p, dx, dps, config):
+    """d rho along each design direction (4,): ``Re(conj(lam) w^H dJ v) / |lam|``."""
+    jac = gait.jacobian
+    lam, vecs = jnp.linalg.eig(jac)
+    k = jnp.argmax(jnp.abs(lam))
+    v = vecs[:, k]
+    w = jnp.linalg.inv(vecs)[k]  # left eigenvector row with w v = 1
+    lam_k = lam[k]
+    x = gait.x
+
+    def map_x(y, pp):
+        return sm.step_map(y, pp, config)[0]
+
+    def jv(xx, pp):  # J(xx, pp) applied to (Re v, Im v): (2, 10)
+        return jax.vmap(lambda u: jax.jvp(lambda y: map_x(y, pp), (xx,), (u,))[1])(
+            jnp.stack([v.real, v.imag])
+        )
+
+    d_jv = jax.vmap(lambda dxi, dpi: jax.jvp(jv, (x, p), (dxi, dpi))[1])(dx, dps)  # (4, 2, 10)
+    d_jv = d_jv[:, 0] + 1j * d_jv[:, 1]
+    d_lam = d_jv @ w
+    return jnp.real(jnp.conj(lam_k) * d_lam) / jnp.abs(lam_k)
+
+
+def _evaluate(z, x0, base, spec, par: Parametrization, config: WalkerConfig, grad: bool):
+    p = par.params(z, base)
+    # the multipliers come from Newton's last Jacobian, which sits at the returned fixed point
+    gait = periodic_gait(x0, p, config)
+    x = jax.lax.stop_gradient(gait.x)
+    rho = gait.spectral_radius
+    if grad:
+        dps = _tangents(z, base, par)
+        p_p = jax.vmap(lambda dp: jax.jvp(lambda pp: sm.step_map(x, pp, config)[0], (p,), (dp,))[1])(dps)
+        dx = jnp.linalg.solve(jnp.eye(x.shape[0]) - gait.jacobian, p_p.T).T  # (4, 10), the IFT
+        (imp, imp_max), (d_imp, _) = jax.vmap(
+            lambda dxi, dpi: jax.jvp(lambda xx, pp: impact_of_gait(xx, pp, config, spec), (x, p), (dxi, dpi)),
+            out_axes=((None, None), 0),
+        )(dx, dps)
+        d_rho = _rho_tangents(gait, p, dx, dps, config)
+        # the combined objective is a scalar function of (impact, rho): chain rule by one more jvp
+        d_obj = jax.vmap(lambda a, b: jax.jvp(lambda i, r: combine(i, r, spec)[0], (imp, rho), (a, b))[1])(
+            d_imp, d_rho
+        )
+    else:
+        imp, imp_max = impact_of_gait(x, p, config, spec)
+        d_imp = d_rho = d_obj = jnp.full(N_DESIGN, jnp.nan)
+        dx = jnp.full((N_DESIGN, x.shape[0]), jnp.nan)
+    obj, penalty = combine(imp, rho, spec)
+    ok = gait.converged & jnp.isfinite(obj) & jnp.isfinite(rho)
+    return Evaluation(
+        objective=obj,
+        impact=imp,
+        impact_max=imp_max,
+        rho=rho,
+        penalty=penalty,
+        gait=gait,
+        links=par.links(z),
+        theta_bt=p.theta_bt,
+        ok=ok,
+        grad=d_obj,
+        grad_impact=d_imp,
+        grad_rho=d_rho,
+        dx_dz=dx,
+    )
+
+
+@functools.cache
+def _jitted(par: Parametrization, config: WalkerConfig, grad: bool):
+    return jax.jit(lambda z, x0, base, spec: _evaluate(z, x0, base, spec, par, config, grad))
+
+
+def evaluate(
+    z, x0, base: WalkerParams, spec: ObjectiveSpec, par: Parametrization, config: WalkerConfig, *, grad: bool
+) -> Evaluation:
+    """Evaluate design ``z`` on the periodic gait nearest ``x0`` (jitted, cached per par/config/grad).
+
+    Args:
+        z: design (4,); x0: section-state guess (10,) (the previous design's ``gait.x``);
+        base: the walker (its slope is the design slope); spec: weights; par: the parametrization;
+        config: static configuration (``knee="fourbar"``).
+        grad: also compute d objective / dz by the IFT (one forward pass, 4 tangents).
+    Returns:
+        :class:`Evaluation` (nothing raises: check ``ok``; :func:`check` turns it into a message).
+    """
+    with touchdown_search_from():
+        return _jitted(par, config, grad)(
+            jnp.asarray(z, jnp.float64), jnp.asarray(x0, jnp.float64), base, spec
+        )
+
+
+class DesignFailure(RuntimeError):
+    """A design whose periodic gait could not be found or evaluated."""
+
+
+#: step-map iterations that refine :func:`jaxwalk.periodic.section_guess` before Newton. Measured on
+#: Table I at -1 deg: the guess is 0.05 off the gait (in the knee velocity at touchdown above all),
+#: where undamped Newton overshoots into a fall; the stable gait contracts the iterates to 9e-4
+#: after 7 steps, from where Newton converges.
+REFINE_STEPS = 8
+
+
+def gait_guess(p: WalkerParams, config: WalkerConfig, n_steps: int = REFINE_STEPS) -> np.ndarray:
+    """Section state near the periodic gait of ``p``: the section guess, then ``n_steps`` map iterations.
+
+    Raises:
+        DesignFailure: the walker fell while walking for the guess or while iterating the map.
+    """
+    try:
+        x = periodic.section_guess(p, config)
+    except ValueError as err:
+        raise DesignFailure(str(err)) from None
+    with touchdown_search_from():
+        xs = periodic.iterate(x, p, config, n_steps)
+    if not np.all(np.isfinite(xs[-1])):
+        raise DesignFailure(
+            f"the walker fell while iterating the step map from the section guess ({n_steps} steps)"
+        )
+    return xs[-1]
+
+
+def failure_message(ev: Evaluation) -> str | None:
+    """None if ``ev.ok``, else why (host side)."""
+    if bool(ev.ok):
+        return None
+    g = ev.gait
+    if not bool(jnp.all(jnp.isfinite(g.x))) or not bool(jnp.isfinite(g.residual)):
+        return "the walker fell (no touchdown within the step map's horizon): no periodic gait"
+    if not bool(g.converged):
+        return f"Newton did not converge to a periodic gait (residual {float(g.residual):.2e} > 1e-11)"
+    return f"non-finite objective (impact {float(ev.impact)}, spectral radius {float(ev.rho)})"

@@ -1,0 +1,182 @@
+"""Verification and report: the optimum against the paper's Table I knee, checked by plain simulation.
+
+For each design (:func:`verify`): the periodic gait (:func:`optimize.objectives.evaluate`), a plain
+100-step adaptive walk from it (:func:`jaxwalk.continuation.walk_slopes`, the paper's protocol,
+steps counted by :func:`jaxwalk.events.count_steps`), its gait descriptors over two steps
+(:func:`jaxwalk.gait.step_descriptors`: GRF peaks, speed, clearance, COT) and, on request, the slope
+continuation of its periodic gait (:func:`jaxwalk.continuation.follow_gait`) with the slope where
+it loses stability. :func:`comparison_table` puts the two side by side (markdown);
+:func:`plot_convergence` draws the optimisation history.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxwalk import continuation
+from jaxwalk import step_map as sm
+from jaxwalk.gait import step_descriptors
+from jaxwalk.params import WalkerConfig, WalkerParams
+from jaxwalk.simulate import make_state, simulate_adaptive
+from optimize.objectives import DesignFailure, ObjectiveSpec, evaluate, failure_message, touchdown_search_from
+from optimize.params import Parametrization
+
+#: samples of the descriptor walk: the shape section_guess compiles (t = 3 s, 2 ms), so no new compile
+DESCRIPTOR_SAMPLES = 1500
+DESCRIPTOR_STEPS = 2
+
+
+def descriptors(x, period: float, p: WalkerParams, config: WalkerConfig) -> dict:
+    """Mean gait descriptors over two steps walked (adaptive) from the periodic gait's section state."""
+    q, qd = sm.full_state(jnp.asarray(x), p, config.knee)
+    t_final = period * (DESCRIPTOR_STEPS + 0.05)
+    traj = simulate_adaptive(p, make_state(q, qd), config, DESCRIPTOR_SAMPLES, t_final / DESCRIPTOR_SAMPLES)
+    d = step_descriptors(jax.tree.map(np.asarray, traj), float(p.weight()))
+    return {
+        k: float(np.mean(v)) if len(v) else float("nan")
+        for k, v in d.items()
+        if k not in ("strikes", "stance_foot")
+    }
+
+
+def walk(x, p: WalkerParams, config: WalkerConfig, n_steps: int = 100) -> dict:
+    """The plain n-step walk from the section state x (adaptive steps): steps, stable, status."""
+    slope_deg = math.degrees(float(p.slope))
+    q0, qd0 = continuation.section_states_to_q(np.asarray(x)[None], p, config, [slope_deg])
+    return continuation.walk_slopes(p, config, [slope_deg], q0, qd0, n_steps)[0]
+
+
+def verify(
+    z,
+    base: WalkerParams,
+    par: Parametrization,
+    config: WalkerConfig,
+    x0,
+    *,
+    spec: ObjectiveSpec | None = None,
+    n_steps: int = 100,
+    slopes_deg=None,
+    stream=None,
+) -> dict:
+    """Everything the report shows about design ``z`` (host side).
+
+    The periodic gait and the objectives come from the same compiled
+    :func:`optimize.objectives.evaluate` as the optimisation (no further compilation).
+
+    Args:
+        z: design (4,); base: the walker; par: parametrization; config: static configuration;
+        x0: section-state guess of the design's periodic gait.
+        spec: objective settings; n_steps: length of the plain walk.
+        slopes_deg: slopes of the continuation (None: skip it).
+    Returns:
+        dict: links, theta_bt_deg, the gait (residual, rho, stability, period, speed, COT), the
+        impact objective, the walk's steps / status, the descriptors and the continuation.
+    Raises:
+        DesignFailure: no periodic gait.
+    """
+    spec = ObjectiveSpec.make() if spec is None else spec
+    p = par.params(jnp.asarray(z, jnp.float64), base)
+    ev = evaluate(z, x0, base, spec, par, config, grad=False)
+    msg = failure_message(ev)
+    if msg is not None:
+        raise DesignFailure(f"verification of design z = {np.asarray(z).tolist()}: {msg}")
+    gait = ev.gait
+    out = dict(
+        b1=float(p.b1),
+        b2=float(p.b2),
+        b3=float(p.b3),
+        b4=float(p.b4),
+        theta_bt_deg=math.degrees(float(p.theta_bt)),
+        slope_deg=math.degrees(float(p.slope)),
+        residual=float(gait.residual),
+        rho=float(gait.spectral_radius),
+        stability=gait.stability(),
+        period=float(gait.period),
+        speed=float(gait.speed),
+        cot=float(gait.cot),
+        impact=float(ev.impact),
+        impact_max=float(ev.impact_max),
+        objective=float(ev.objective),
+        x=np.asarray(gait.x).tolist(),
+    )
+    out["walk"] = walk(gait.x, p, config, n_steps)
+    out["descriptors"] = descriptors(gait.x, float(gait.period), p, config)
+    if slopes_deg is not None:
+        with touchdown_search_from():  # see optimize.objectives.TOUCHDOWN_T_MIN
+            gaits = continuation.follow_gait(p, config, list(slopes_deg), gait.x, stream=stream)
+        out["continuation"] = [
+            {k: g[k] for k in ("slope_deg", "converged", "spectral_radius", "stability", "cot")}
+            for g in gaits
+        ]
+        out["loss_of_stability"] = continuation.loss_of_stability(gaits)
+    return out
+
+
+def _fmt(v, fmt):
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
+
+
+def comparison_table(table_i: dict, optimum: dict) -> str:
+    """Markdown table: Table I knee against the optimum (rows of :func:`verify`)."""
+
+    def row(name, key, fmt, scale=1.0, sub=None):
+        vals = []
+        for r in (table_i, optimum):
+            v = (r.get(sub) or {}).get(key) if sub else r.get(key)
+            vals.append(_fmt(None if v is None else v * scale, fmt))
+        return f"| {name} | {vals[0]} | {vals[1]} |"
+
+    lines = ["| quantity | Table I | optimum |", "| --- | --- | --- |"]
+    lines += [row(f"{k} [mm]", k, ".3f", 1e3) for k in ("b1", "b2", "b3", "b4")]
+    lines += [
+        row("theta_bt [deg]", "theta_bt_deg", ".2f"),
+        row("impact objective: smooth peak F_n [W]", "impact", ".4f"),
+        row("sampled peak F_n, 50 ms after touchdown [W]", "impact_max", ".4f"),
+        row("GRF raw peak (all stages) [N]", "grf_raw", ".1f", sub="descriptors"),
+        row("GRF loading peak [N]", "grf_loading", ".1f", sub="descriptors"),
+        row("spectral radius at the design slope", "rho", ".4f"),
+        row("COT at the design slope", "cot", ".5f"),
+        row("speed [m/s]", "speed", ".4f"),
+        row("period [s]", "period", ".4f"),
+        row("foot clearance [mm]", "clearance", ".2f", 1e3, sub="descriptors"),
+        row("steps walked (plain adaptive walk)", "steps", "d", sub="walk"),
+    ]
+    if "loss_of_stability" in table_i or "loss_of_stability" in optimum:
+        lines.append(row("loss of stability at slope [deg]", "slope_deg", ".3f", sub="loss_of_stability"))
+        lines.append(
+            row("last stable slope followed [deg]", "last_stable_deg", ".3f", sub="loss_of_stability")
+        )
+        lines.append(row("COT at loss of stability", "cot", ".5f", sub="loss_of_stability"))
+    return "\n".join(lines)
+
+
+def plot_convergence(history: list[dict], path) -> None:
+    """Objective, impact, spectral radius, gradient norm and b1..b4 against iteration (small PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = [h for h in history if h["ok"]]
+    it = [h["iter"] for h in ok]
+    fig, ax = plt.subplots(1, 3, figsize=(10, 3), dpi=90)
+    ax[0].plot(it, [h["objective"] for h in ok], "o-", label="objective")
+    ax[0].plot(it, [h["impact"] for h in ok], "s--", label="impact [W]")
+    ax[0].plot(it, [h["rho"] for h in ok], "^--", label="spectral radius")
+    ax[0].set_xlabel("iteration")
+    ax[0].legend(fontsize=7)
+    ax[1].semilogy(it, [h["grad_norm"] for h in ok], "o-")
+    ax[1].set_xlabel("iteration")
+    ax[1].set_ylabel("|gradient|")
+    for k in ("b1", "b2", "b3", "b4"):
+        ax[2].plot(it, [h[k] * 1e3 for h in ok], "o-", label=k)
+    ax[2].set_xlabel("iteration")
+    ax[2].set_ylabel("link length [mm]")
+    ax[2].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

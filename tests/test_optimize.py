@@ -1,0 +1,224 @@
+"""optimize: objectives, loop, report and CLI.
+
+Fast tests check the pieces without a walker (the smooth peak's closed form, the penalty, the Adam
+loop and its failure handling on a stand-in evaluation, the CLI's settings). The four-bar tests are
+``slow``: the gradient of each objective against central differences of re-solved periodic gaits,
+and a short optimisation run (compiling the four-bar value-and-gradient program alone takes several
+minutes on the 2-core CPU; see the timings in tests/README or the optimize report).
+"""
+
+import argparse
+import json
+import math
+import types
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from optimize import cli, loop
+from optimize.objectives import (
+    DesignFailure,
+    Evaluation,
+    ObjectiveSpec,
+    combine,
+    failure_message,
+    gait_guess,
+    soft_peak,
+)
+from optimize.params import make_parametrization
+
+GRAD_RTOL = 1e-5  # issue requirement: IFT gradient vs central differences of re-solved gaits
+FD_STEP = 1e-3  # [z units] central-difference step: truncation ~(1e-3)^2 * |f'''| ~1e-7 relative,
+# round-off ~1e-14 / 1e-3 relative to O(1) derivatives (Newton residual <= 1e-11 and quadratic)
+
+
+# --- fast ----------------------------------------------------------------------------------------
+
+
+def test_soft_peak_closed_forms():
+    t = 0.05
+    # n equal samples: max + T log n exactly
+    np.testing.assert_allclose(float(soft_peak(jnp.full(7, 3.0), t)), 3.0 + t * math.log(7), rtol=1e-15)
+    # a single dominant sample: the maximum (other samples are exp(-big) away)
+    f = jnp.array([0.0, 1.0, 10.0, 2.0])
+    np.testing.assert_allclose(float(soft_peak(f, t)), 10.0, rtol=1e-15)
+    # bounds: max <= soft <= max + T log n
+    rng = np.random.default_rng(0)
+    g = jnp.asarray(rng.normal(size=50))
+    s = float(soft_peak(g, t))
+    assert float(jnp.max(g)) <= s <= float(jnp.max(g)) + t * math.log(50)
+
+
+def test_combine_penalty_acts_above_rho_max_only():
+    spec = ObjectiveSpec.make(w_impact=2.0, w_efficiency=3.0, w_stability=10.0, rho_max=0.9)
+    obj, pen = combine(jnp.asarray(1.5), jnp.asarray(0.5), spec)
+    assert float(pen) == 0.0 and float(obj) == pytest.approx(2.0 * 1.5 + 3.0 * 0.5)
+    obj, pen = combine(jnp.asarray(1.5), jnp.asarray(1.0), spec)
+    assert float(pen) == pytest.approx(10.0 * 0.1**2)
+    g = jax.grad(lambda r: combine(jnp.asarray(1.0), r, spec)[0])(jnp.asarray(0.95))
+    assert float(g) == pytest.approx(3.0 + 2 * 10.0 * 0.05)
+
+
+def _fake_evaluation(z, ok=True):
+    """A stand-in Evaluation: objective |z - z_opt|^2 + 1 (ok=False: a failed gait)."""
+    z = np.asarray(z, float)
+    z_opt = np.array([0.5, -0.3, 0.2, 0.1])
+    obj = float(np.sum((z - z_opt) ** 2) + 1.0)
+    gait = types.SimpleNamespace(
+        x=jnp.zeros(10) if ok else jnp.full(10, jnp.nan),
+        residual=jnp.asarray(1e-13 if ok else jnp.nan),
+        converged=jnp.asarray(ok),
+        period=jnp.asarray(0.7),
+        cot=jnp.asarray(0.017),
+    )
+    return Evaluation(
+        objective=jnp.asarray(obj),
+        impact=jnp.asarray(obj - 0.5),
+        impact_max=jnp.asarray(obj - 0.6),
+        rho=jnp.asarray(0.5),
+        penalty=jnp.asarray(0.0),
+        gait=gait,
+        links=jnp.asarray([0.018, 0.019, 0.008, 0.018]),
+        theta_bt=jnp.asarray(1.3),
+        ok=jnp.asarray(ok),
+        grad=jnp.asarray(2 * (z - z_opt)),
+        grad_impact=jnp.asarray(2 * (z - z_opt)),
+        grad_rho=jnp.zeros(4),
+        dx_dz=jnp.zeros((4, 10)),
+    )
+
+
+def test_loop_descends_logs_and_stops_early(monkeypatch, tmp_path):
+    monkeypatch.setattr(loop, "evaluate", lambda z, x0, *a, **k: _fake_evaluation(z))
+    settings = loop.LoopSettings(learning_rate=0.1, max_iters=200, grad_tol=1e-3, patience=1000)
+    res = loop.run(
+        None, None, None, None, jnp.zeros(10), settings=settings, log_path=tmp_path / "l.jsonl", stream=False
+    )
+    objs = [h["objective"] for h in res.history]
+    assert objs[-1] < objs[0] and res.history[0]["objective"] == pytest.approx(1.39)
+    assert "gradient norm" in res.stop_reason and len(objs) < 200
+    lines = [json.loads(s) for s in (tmp_path / "l.jsonl").read_text().splitlines()]
+    assert len(lines) == len(objs) and {"objective", "grad_norm", "b1", "b4", "z"} <= set(lines[0])
+    np.testing.assert_allclose(res.z, [0.5, -0.3, 0.2, 0.1], atol=2e-3)
+
+
+def test_loop_rejects_failed_designs_and_gives_up_with_the_reason(monkeypatch):
+    calls = []
+
+    def fake(z, x0, *a, **k):
+        calls.append(np.asarray(z))
+        return _fake_evaluation(z, ok=len(calls) == 1)  # only the starting design has a gait
+
+    monkeypatch.setattr(loop, "evaluate", fake)
+    with pytest.raises(DesignFailure, match="designs failed; the last: the walker fell"):
+        loop.run(
+            None, None, None, None, jnp.zeros(10), settings=loop.LoopSettings(max_failures=2), stream=False
+        )
+    monkeypatch.setattr(loop, "evaluate", lambda z, x0, *a, **k: _fake_evaluation(z, ok=False))
+    with pytest.raises(DesignFailure, match="starting design has no periodic gait"):
+        loop.run(None, None, None, None, jnp.zeros(10), stream=False)
+
+
+def test_failure_messages():
+    assert failure_message(_fake_evaluation(np.zeros(4))) is None
+    assert "fell" in failure_message(_fake_evaluation(np.zeros(4), ok=False))
+
+
+def _args(**kw):
+    ap = argparse.ArgumentParser()
+    cli._add_arguments(ap)
+    ns = ap.parse_args([])
+    for k, v in kw.items():
+        setattr(ns, k, v)
+    return ns
+
+
+def test_cli_settings_merge_toml_and_flags(tmp_path):
+    toml = tmp_path / "o.toml"
+    toml.write_text("[walker]\nslope_deg = -0.8\n[loop]\nmax_iters = 5\nlearning_rate = 0.1\n")
+    cfg = cli.settings(_args(config=str(toml), lr=0.3))
+    assert cfg["walker"]["slope_deg"] == -0.8 and cfg["loop"] == {"max_iters": 5, "learning_rate": 0.3}
+    toml.write_text("[walkr]\nslope_deg = -0.8\n")
+    with pytest.raises(ValueError, match="unknown section"):
+        cli.settings(_args(config=str(toml)))
+
+
+def test_cli_rejects_unknown_keys_before_simulating(tmp_path, capsys):
+    toml = tmp_path / "o.toml"
+    toml.write_text("[objective]\nw_impakt = 1.0\n")
+    rc = cli.main(["--config", str(toml), "--out", str(tmp_path / "out")])
+    assert rc == 2 and "unknown keys ['w_impakt']" in capsys.readouterr().err
+
+
+def test_example_toml_parses():
+    cfg = cli.settings(_args(config=str(cli_example())))
+    assert cfg["report"]["walk_steps"] == 100
+
+
+def cli_example():
+    from pathlib import Path
+
+    return Path(__file__).resolve().parent.parent / "examples" / "optimize.toml"
+
+
+def test_add_optimize_registers_a_subcommand():
+    ap = argparse.ArgumentParser()
+    sub = ap.add_subparsers()
+    cli.add_optimize(sub)
+    ns = ap.parse_args(["optimize", "--iters", "2", "--no-verify"])
+    assert ns.iters == 2 and ns.no_verify and callable(ns.func)
+
+
+# --- slow: the four-bar walker -------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def fourbar():
+    from jaxwalk.params import WalkerConfig
+    from jaxwalk.presets import default_params
+
+    base = default_params(-1.0)
+    config = WalkerConfig(knee="fourbar")
+    par = make_parametrization(base)
+    spec = ObjectiveSpec.make()
+    x0 = gait_guess(base, config)
+    return base, config, par, spec, x0
+
+
+@pytest.mark.slow
+def test_gradients_match_central_differences_of_resolved_gaits(fourbar):
+    from optimize.objectives import evaluate
+
+    base, config, par, spec, x0 = fourbar
+    z = np.zeros(4)
+    ev = evaluate(z, x0, base, spec, par, config, grad=True)
+    assert bool(ev.ok), failure_message(ev)
+    xs = ev.gait.x
+    fd = {"objective": [], "impact": [], "rho": []}
+    for e in np.eye(4):
+        plus, minus = (
+            evaluate(z + s * FD_STEP * e, xs, base, spec, par, config, grad=False) for s in (1, -1)
+        )
+        assert bool(plus.ok) and bool(minus.ok)
+        assert max(float(plus.gait.residual), float(minus.gait.residual)) <= 1e-11
+        for k in fd:
+            fd[k].append((float(getattr(plus, k)) - float(getattr(minus, k))) / (2 * FD_STEP))
+    for key, grad in (("objective", ev.grad), ("impact", ev.grad_impact), ("rho", ev.grad_rho)):
+        g, f = np.asarray(grad), np.asarray(fd[key])
+        assert np.linalg.norm(f) > 1e-3, (key, f)  # the objective does depend on the design
+        err = np.abs(g - f) / np.linalg.norm(f)
+        assert np.all(err <= GRAD_RTOL), (key, g, f, err)
+
+
+@pytest.mark.slow
+def test_short_optimisation_lowers_the_objective(fourbar, tmp_path):
+    base, config, par, spec, x0 = fourbar
+    settings = loop.LoopSettings(max_iters=3, patience=10)
+    res = loop.run(
+        base, config, par, spec, x0, settings=settings, log_path=tmp_path / "log.jsonl", stream=False
+    )
+    objs = [h["objective"] for h in res.history if h["ok"]]
+    assert len(objs) >= 2 and min(objs[1:]) < objs[0], objs
+    assert float(res.evaluation.objective) == pytest.approx(min(objs))
