@@ -55,7 +55,7 @@ def gait_summary(gait, p, config, with_descriptors: bool = True) -> dict:
         cot=float(gait.cot),
         sin_slope=abs(math.sin(float(p.slope))),
     )
-    if with_descriptors:
+    if with_descriptors and out["converged"]:
         out["descriptors"] = gait_descriptors(gait, p, config)
     return out
 

@@ -168,7 +168,14 @@ def section_guess(p: WalkerParams, config: WalkerConfig, settle_s: float = SETTL
     y, t = np.asarray(tr.contact_pos[:, :, 1]), np.asarray(tr.t)
     if st[-1] != 0 and (st[-1] & ~1):
         raise ValueError(f"no periodic gait guess: the walker fell while settling ({st[-1]})")
-    hits = [(i, f) for f in (0, 1) for i in range(len(t) - 1) if y[i, f] > 0 >= y[i + 1, f] and t[i] > 1.0]
+    knee = np.asarray(tr.q)[:, [3, 5]]
+    armed = knee < float(p.scuff_angle)  # contact switched on (see jaxwalk.step_map)
+    hits = [
+        (i, f)
+        for f in (0, 1)
+        for i in range(len(t) - 1)
+        if y[i, f] > 0 >= y[i + 1, f] and t[i] > 1.0 and armed[i + 1, f]
+    ]
     if not hits:
         raise ValueError(f"no periodic gait guess: no touchdown between 1 s and {settle_s} s")
     i, f = max(hits)

@@ -525,7 +525,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
         r["periodic"] = {k: periodic_numbers(k, stream) for k in KNEES}
     r["slopes"] = {}
     for k in KNEES:
-        g0 = r["periodic"][k]["gait"] if cfg.periodic else None
+        # a periodic gait that did not converge is reported as such; the walks then start from the
+        # initial state, like the quick run's
+        g0 = r["periodic"][k]["gait"] if cfg.periodic and r["periodic"][k]["converged"] else None
         s = slope_study(k, cfg.slopes, cfg.walk_n, g0, stream)
         s["n_steps"] = cfg.walk_n
         r["slopes"][k] = s

@@ -1,7 +1,10 @@
 """The walker's step-to-step (Poincare) map on the touchdown section, for periodic gaits.
 
-Section: the instant the swing foot's lowest point reaches the ground (y = 0, from above) - the start
-of heel strike in the compliant model. It is a smooth event of a smooth vector field, unlike "the
+Section: the instant the swing foot's lowest point reaches the ground (y = 0, from above) with its
+contact switched on (its knee extended below ``scuff_angle``) - the start of heel strike in the
+compliant model. (The four-bar walker's swing foot passes a fraction of a millimetre below ground level
+mid-swing, while its flexed knee keeps its contact off; that crossing is not a touchdown.) It is a
+smooth event of a smooth vector field, unlike "the
 normal force switches on" (a threshold of a steep function of the same quantity).
 
 Reduced state on the section, legs relabelled so that leg 1 is the one touching down:
@@ -83,7 +86,10 @@ def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAM
     q, qd = full_state(x, p, knee)
     traj = simulate_states(p, make_state(q, qd), config, n_samples, SAVE_EVERY)
     y = jax.vmap(lambda qq: lowest_points(qq, p, knee)[1, 1])(traj.q)
-    cross = (traj.t[:-1] > T_MIN) & (y[:-1] > 0) & (y[1:] <= 0)
+    # a touchdown needs the swing foot's contact switched on (its knee extended below scuff_angle):
+    # the four-bar walker's swing foot dips below ground level mid-swing while its knee is flexed
+    armed = traj.q[1:, 5] < p.scuff_angle
+    cross = (traj.t[:-1] > T_MIN) & (y[:-1] > 0) & (y[1:] <= 0) & armed
     found = jnp.any(cross)
     k = jnp.argmax(cross)
     st = jax.tree.map(lambda a: a[k], traj)  # its stage guess is the acceleration at the sample

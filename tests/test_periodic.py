@@ -3,8 +3,9 @@
 Two compiled functions per knee: the solver of ``jaxwalk gait`` (:func:`jaxwalk.periodic.solve`, shared
 with the command's test) for the gait and the re-solves of the central differences, and ``jax.jvp`` of
 the periodic-gait solve along a parameter direction for the implicit derivative of the step period.
-The pin walker runs in the default suite (a few minutes of compilation with a cold cache); the
-four-bar walker is ``slow`` (``python -m pytest -q -m slow``).
+The pin walker's gait, drift, energy and command tests run in the default suite (one solver
+compilation, a few minutes with a cold cache); the implicit-gradient checks and the four-bar walker are
+``slow`` (``python -m pytest -q -m slow``): each adds compilations of 5-15 min on 2 cores.
 """
 
 import functools
@@ -97,6 +98,7 @@ def test_pin_twenty_steps_from_the_fixed_point_stay_on_it(pin):
     check_drift(g, p, cfg)
 
 
+@pytest.mark.slow  # the jvp of the solve is a second large compilation (5-15 min on 2 cores)
 def test_pin_implicit_gradient_wrt_slope_and_b1(pin):
     p, cfg, g = pin
     grad, fd = check_gradient(g, p, cfg, "slope")
