@@ -67,7 +67,7 @@ def settings(quick: bool) -> SimpleNamespace:
         walk_s=10.0,
         steady_last=4,
         periodic=True,
-        slopes=np.round(np.arange(-1.0, -0.199, 0.1), 3),
+        slopes=np.round(np.arange(-1.0, -0.199, 0.2), 3),
         walk_n=100,
     )
 
