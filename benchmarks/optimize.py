@@ -81,6 +81,12 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3, help="timed runs after the first")
     ap.add_argument("--skip-baseline", action="store_true", help="only the gradient/objective cost")
     ap.add_argument("--json", help="write the figures here")
+    ap.add_argument(
+        "--rho-gradient",
+        action="store_true",
+        help="full objective with the spectral radius' gradient (second-order program: ran out of memory "
+        "compiling on the 23 GB development machine); default: impact only",
+    )
     args = ap.parse_args(argv)
 
     print(
@@ -91,7 +97,9 @@ def main(argv=None) -> int:
     base = default_params(-1.0)
     config = WalkerConfig(knee="fourbar")
     par = make_parametrization(base)
-    spec = ObjectiveSpec.make()
+    spec = (
+        ObjectiveSpec.make() if args.rho_gradient else ObjectiveSpec.make(w_efficiency=0.0, w_stability=0.0)
+    )
     x_guess = gait_guess(base, config)
     ev0 = evaluate(np.zeros(4), x_guess, base, spec, par, config, grad=False)
     if failure_message(ev0):
@@ -101,7 +109,7 @@ def main(argv=None) -> int:
     z1 = np.full(4, STEP_Z)
     c_val, t_val, ev_val = timed(lambda: evaluate(z1, x0, base, spec, par, config, grad=False), args.repeats)
     c_grad, t_grad, ev_grad = timed(
-        lambda: evaluate(z1, x0, base, spec, par, config, grad=True), args.repeats
+        lambda: evaluate(z1, x0, base, spec, par, config, grad=True, rho_grad=args.rho_gradient), args.repeats
     )
     ratio = t_grad / t_val
     figures = dict(
@@ -130,7 +138,7 @@ def main(argv=None) -> int:
             par,
             spec,
             x0,
-            settings=LoopSettings(max_iters=iters, patience=iters),
+            settings=LoopSettings(max_iters=iters, patience=iters, rho_gradient=args.rho_gradient),
             stream=sys.stdout,
         )
         t_adam = time.perf_counter() - t0

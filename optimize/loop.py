@@ -42,6 +42,7 @@ class LoopSettings:
             ``rel_improvement`` of the best objective.
         max_failures: unconverged designs tolerated (each halves the learning rate).
         predict: warm-start Newton from the IFT prediction (else from the previous x*).
+        rho_gradient: differentiate the spectral radius too (see ``evaluate(rho_grad=...)``).
     """
 
     learning_rate: float = 0.25
@@ -51,6 +52,7 @@ class LoopSettings:
     rel_improvement: float = 1e-4
     max_failures: int = 3
     predict: bool = True
+    rho_gradient: bool = True
 
 
 @dataclasses.dataclass
@@ -142,12 +144,25 @@ def run(
     failures, since_best = 0, 0
     stop = f"iteration budget ({settings.max_iters}) spent"
     start = time.perf_counter()
+    if (
+        stream
+        and not settings.rho_gradient
+        and (float(spec.w_efficiency) != 0 or float(spec.w_stability) != 0)
+    ):
+        print(
+            "[optimize] note: rho_gradient is off, so the gradient ignores the spectral-radius terms "
+            "(their values still count in the objective)",
+            file=stream,
+            flush=True,
+        )
     try:
         for it in range(settings.max_iters):
-            ev = evaluate(z, x_guess, base, spec, par, config, grad=True)
+            ev = evaluate(z, x_guess, base, spec, par, config, grad=True, rho_grad=settings.rho_gradient)
             if failure_message(ev) is not None and best is not None and settings.predict:
                 # the IFT prediction can overshoot on a large step: retry from the last gait itself
-                ev = evaluate(z, best[2].gait.x, base, spec, par, config, grad=True)
+                ev = evaluate(
+                    z, best[2].gait.x, base, spec, par, config, grad=True, rho_grad=settings.rho_gradient
+                )
             rec = record(it, z, ev, time.perf_counter() - start, lr)
             history.append(rec)
             if log:

@@ -238,7 +238,9 @@ def _rho_tangents(gait: PeriodicGait, p, dx, dps, config):
     return jnp.real(jnp.conj(lam_k) * d_lam) / jnp.abs(lam_k)
 
 
-def _evaluate(z, x0, base, spec, par: Parametrization, config: WalkerConfig, grad: bool):
+def _evaluate(
+    z, x0, base, spec, par: Parametrization, config: WalkerConfig, grad: bool, rho_grad: bool = True
+):
     p = par.params(z, base)
     # the multipliers come from Newton's last Jacobian, which sits at the returned fixed point
     gait = periodic_gait(x0, p, config)
@@ -252,7 +254,7 @@ def _evaluate(z, x0, base, spec, par: Parametrization, config: WalkerConfig, gra
             lambda dxi, dpi: jax.jvp(lambda xx, pp: impact_of_gait(xx, pp, config, spec), (x, p), (dxi, dpi)),
             out_axes=((None, None), 0),
         )(dx, dps)
-        d_rho = _rho_tangents(gait, p, dx, dps, config)
+        d_rho = _rho_tangents(gait, p, dx, dps, config) if rho_grad else jnp.zeros(N_DESIGN)
         # the combined objective is a scalar function of (impact, rho): chain rule by one more jvp
         d_obj = jax.vmap(lambda a, b: jax.jvp(lambda i, r: combine(i, r, spec)[0], (imp, rho), (a, b))[1])(
             d_imp, d_rho
@@ -281,12 +283,20 @@ def _evaluate(z, x0, base, spec, par: Parametrization, config: WalkerConfig, gra
 
 
 @functools.cache
-def _jitted(par: Parametrization, config: WalkerConfig, grad: bool):
-    return jax.jit(lambda z, x0, base, spec: _evaluate(z, x0, base, spec, par, config, grad))
+def _jitted(par: Parametrization, config: WalkerConfig, grad: bool, rho_grad: bool):
+    return jax.jit(lambda z, x0, base, spec: _evaluate(z, x0, base, spec, par, config, grad, rho_grad))
 
 
 def evaluate(
-    z, x0, base: WalkerParams, spec: ObjectiveSpec, par: Parametrization, config: WalkerConfig, *, grad: bool
+    z,
+    x0,
+    base: WalkerParams,
+    spec: ObjectiveSpec,
+    par: Parametrization,
+    config: WalkerConfig,
+    *,
+    grad: bool,
+    rho_grad: bool = True,
 ) -> Evaluation:
     """Evaluate design ``z`` on the periodic gait nearest ``x0`` (jitted, cached per par/config/grad).
 
@@ -295,11 +305,15 @@ def evaluate(
         base: the walker (its slope is the design slope); spec: weights; par: the parametrization;
         config: static configuration (``knee="fourbar"``).
         grad: also compute d objective / dz by the IFT (one forward pass, 4 tangents).
+        rho_grad: include the spectral radius' gradient (the 8 second-order tangents). Its program
+            is the expensive one to compile (measured on the 2-core machine under load: > 20 min and
+            > 14 GB); False treats rho as constant in the gradient (impact-only gradient; the
+            objective's value still includes rho and the penalty).
     Returns:
         :class:`Evaluation` (nothing raises: check ``ok``; :func:`check` turns it into a message).
     """
     with touchdown_search_from():
-        return _jitted(par, config, grad)(
+        return _jitted(par, config, grad, rho_grad and grad)(
             jnp.asarray(z, jnp.float64), jnp.asarray(x0, jnp.float64), base, spec
         )
 
