@@ -26,9 +26,14 @@ import platform
 import statistics
 import sys
 import time
+from pathlib import Path
 
-import jax
-import numpy as np
+# run as a script, this file's folder is sys.path[0] and ``import optimize`` would import this file
+# (it shares the package's name): drop the folder so that the package is found
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
