@@ -46,7 +46,6 @@ The plain objectives (:func:`impact_objective`, :func:`efficiency_objective`,
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import functools
 
@@ -62,32 +61,6 @@ from jaxwalk.simulate import make_state, prepare, simulate_steps
 from optimize.params import N_DESIGN, Parametrization
 
 IMPACT_STEPS = 500  # fixed steps after the touchdown section in the impact window (50 ms at dt = 1e-4)
-
-#: Workaround, to be removed once jaxwalk.step_map gates its touchdown search on the swing knee.
-#: step_record takes the first downward crossing of the swing foot's lowest point after
-#: ``step_map.T_MIN`` = 0.3 s as the touchdown. The default four-bar walker's swing foot passes 0.18 mm
-#: *through* the ground at t ~ 0.39 s (knee still flexed 0.12 rad, so the scuffing gate keeps it
-#: contact-free), and that crossing is taken for the touchdown: iterating the map from
-#: :func:`jaxwalk.periodic.section_guess` jumps by ~4 in the first step and falls within four, and
-#: Newton ends on a fallen state (measured on the Table I knee at -1 deg). Real touchdowns are at
-#: 0.71-0.76 s and the swing knee is extended from ~0.43 s, so while :func:`evaluate` traces, the
-#: search starts at TOUCHDOWN_T_MIN instead (a trace-time constant: compiled programs keep it).
-TOUCHDOWN_T_MIN = 0.55
-
-
-@contextlib.contextmanager
-def touchdown_search_from(t_min: float = TOUCHDOWN_T_MIN):
-    """While active, traces of :func:`jaxwalk.step_map.step_record` ignore crossings before ``t_min`` [s].
-
-    Restores ``jaxwalk.step_map.T_MIN`` on exit; never lowers it. Wrap the first call of any jitted
-    function that traces the step map (:func:`evaluate` does it itself).
-    """
-    old = sm.T_MIN
-    sm.T_MIN = max(old, t_min)
-    try:
-        yield
-    finally:
-        sm.T_MIN = old
 
 
 @jax.tree_util.register_dataclass
@@ -312,10 +285,9 @@ def evaluate(
     Returns:
         :class:`Evaluation` (nothing raises: check ``ok``; :func:`check` turns it into a message).
     """
-    with touchdown_search_from():
-        return _jitted(par, config, grad, rho_grad and grad)(
-            jnp.asarray(z, jnp.float64), jnp.asarray(x0, jnp.float64), base, spec
-        )
+    return _jitted(par, config, grad, rho_grad and grad)(
+        jnp.asarray(z, jnp.float64), jnp.asarray(x0, jnp.float64), base, spec
+    )
 
 
 class DesignFailure(RuntimeError):
@@ -323,9 +295,10 @@ class DesignFailure(RuntimeError):
 
 
 #: step-map iterations that refine :func:`jaxwalk.periodic.section_guess` before Newton. Measured on
-#: Table I at -1 deg: the guess is 0.05 off the gait (in the knee velocity at touchdown above all),
-#: where undamped Newton overshoots into a fall; the stable gait contracts the iterates to 9e-4
-#: after 7 steps, from where Newton converges.
+#: Table I at -1 deg: the guess is 0.05 off the gait (in the knee and hip velocities at touchdown),
+#: where undamped Newton ended on a fall (a step map that still sampled every 10th step); the stable
+#: gait contracts the iterates to ~1e-3 after 7 steps, and Newton converges from the 8th (residual
+#: 1e-13).
 REFINE_STEPS = 8
 
 
@@ -339,8 +312,7 @@ def gait_guess(p: WalkerParams, config: WalkerConfig, n_steps: int = REFINE_STEP
         x = periodic.section_guess(p, config)
     except ValueError as err:
         raise DesignFailure(str(err)) from None
-    with touchdown_search_from():
-        xs = periodic.iterate(x, p, config, n_steps)
+    xs = periodic.iterate(x, p, config, n_steps)
     if not np.all(np.isfinite(xs[-1])):
         raise DesignFailure(
             f"the walker fell while iterating the step map from the section guess ({n_steps} steps)"

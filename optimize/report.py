@@ -22,7 +22,7 @@ from jaxwalk import step_map as sm
 from jaxwalk.gait import step_descriptors
 from jaxwalk.params import WalkerConfig, WalkerParams
 from jaxwalk.simulate import make_state, simulate_adaptive
-from optimize.objectives import DesignFailure, ObjectiveSpec, evaluate, failure_message, touchdown_search_from
+from optimize.objectives import DesignFailure, ObjectiveSpec, evaluate, failure_message
 from optimize.params import Parametrization
 
 #: samples of the descriptor walk: the shape section_guess compiles (t = 3 s, 2 ms), so no new compile
@@ -106,8 +106,7 @@ def verify(
     out["walk"] = walk(gait.x, p, config, n_steps)
     out["descriptors"] = descriptors(gait.x, float(gait.period), p, config)
     if slopes_deg is not None:
-        with touchdown_search_from():  # see optimize.objectives.TOUCHDOWN_T_MIN
-            gaits = continuation.follow_gait(p, config, list(slopes_deg), gait.x, stream=stream)
+        gaits = continuation.follow_gait(p, config, list(slopes_deg), gait.x, stream=stream)
         out["continuation"] = [
             {k: g[k] for k in ("slope_deg", "converged", "spectral_radius", "stability", "cot")}
             for g in gaits
