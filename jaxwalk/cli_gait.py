@@ -60,8 +60,9 @@ def gait_summary(gait, p, config, with_descriptors: bool = True) -> dict:
     return out
 
 
-def print_summary(s: dict, stream=sys.stdout) -> None:
-    """The human-readable report of :func:`gait_summary`."""
+def print_summary(s: dict, stream=None) -> None:
+    """The human-readable report of :func:`gait_summary` (to ``stream``, default the current stdout)."""
+    stream = sys.stdout if stream is None else stream
     pr = lambda *a: print(*a, file=stream)  # noqa: E731
     pr(
         f"== {s['knee']} knee at {s['slope_deg']:+.3f} deg: converged {s['converged']}, "

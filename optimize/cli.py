@@ -61,9 +61,11 @@ def settings(args) -> dict:
     return cfg
 
 
-def run_from_settings(cfg: dict, stream=sys.stderr) -> dict:
+def run_from_settings(cfg: dict, stream=None) -> dict:
     """Optimise, verify and write the outputs; returns the result dict (also in result.json)."""
     import dataclasses
+
+    stream = sys.stderr if stream is None else stream  # looked up at call time (pytest swaps it)
 
     from jaxwalk.params import WalkerConfig
     from jaxwalk.presets import default_params
