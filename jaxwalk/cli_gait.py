@@ -100,7 +100,7 @@ def run_gait(args: argparse.Namespace) -> int:
     """Handler of ``jaxwalk gait``."""
     from jaxwalk.cli import _atomic, _enable_compilation_cache, _error, _git_revision
     from jaxwalk.params import WalkerConfig
-    from jaxwalk.periodic import solve
+    from jaxwalk.periodic import SETTLE_S, solve
 
     _enable_compilation_cache()
     knees = GAIT_KNEES if args.knee == "both" else (args.knee,)
@@ -112,7 +112,7 @@ def run_gait(args: argparse.Namespace) -> int:
     for knee in knees:
         cfg = WalkerConfig(knee=knee)
         print(
-            f"[{knee}] walking {3.0:.0f} s for a guess, then Newton on the step map "
+            f"[{knee}] walking {SETTLE_S:.0f} s for a guess, then Newton on the step map "
             "(compiles once: ~2 min pin, several min four-bar) ...",
             file=sys.stderr,
             flush=True,

@@ -54,12 +54,15 @@ def floquet_multipliers(jacobian, n_trivial: int = 0):
     return ev[: ev.shape[0] - n_trivial] if n_trivial else ev
 
 
-def _value_and_jacfwd(f, x):
-    """(df/dx, f(x)) from one forward-mode pass (the value rides along as jacfwd's aux output)."""
+def _jacfwd_and_value(f, x, has_aux: bool = False):
+    """(df/dx, f(x)) from one forward-mode pass (the value rides along as jacfwd's aux output).
+
+    With ``has_aux``, ``f`` returns ``(y, aux)``: the Jacobian is dy/dx and the value is ``(y, aux)``.
+    """
 
     def both(z):
-        y = f(z)
-        return y, y
+        out = f(z)
+        return (out[0] if has_aux else out), out
 
     return jax.jacfwd(both, has_aux=True)(x)
 
@@ -116,7 +119,7 @@ def find_fixed_point(
 
         def body(carry):
             i, x, _, _ = carry
-            jac, r = _value_and_jacfwd(f, x)
+            jac, r = _jacfwd_and_value(f, x)
             rnorm = jnp.max(jnp.abs(r))
             dx = jnp.linalg.solve(jac, r)
             stop = ~(rnorm > tol) | ~jnp.all(jnp.isfinite(dx))  # converged, or a NaN residual/update
@@ -132,7 +135,7 @@ def find_fixed_point(
 
     x, jac = jax.lax.custom_root(residual, jnp.asarray(x0), solve, tangent_solve, has_aux=True)
     if differentiable_multipliers:
-        jac, (x_next, aux) = _jac_and_full(full, x)
+        jac, (x_next, aux) = _jacfwd_and_value(full, x, has_aux=True)
     else:
         x_next, aux = full(x)
     res = jnp.max(jnp.abs(x_next - x))
@@ -144,13 +147,3 @@ def find_fixed_point(
         multipliers=floquet_multipliers(jac, n_trivial),
         aux=aux if has_aux else None,
     )
-
-
-def _jac_and_full(full, x):
-    """(dP/dx, (P(x), aux)) from one forward-mode pass."""
-
-    def both(z):
-        y, aux = full(z)
-        return y, (y, aux)
-
-    return jax.jacfwd(both, has_aux=True)(x)

@@ -23,7 +23,7 @@ from jaxwalk import step_map as sm
 from jaxwalk.initial import initial_state
 from jaxwalk.limit_cycle import find_fixed_point
 from jaxwalk.params import WalkerConfig, WalkerParams
-from jaxwalk.simulate import simulate
+from jaxwalk.simulate import make_state, simulate
 from jaxwalk.validate import validate
 
 TOL = 1e-11  # Newton stops once max |P(x) - x| is below this
@@ -212,8 +212,6 @@ X_NAMES = (
 
 def gait_trajectory(gait: PeriodicGait, p: WalkerParams, config: WalkerConfig, n_steps: int = 2, out_dt=1e-3):
     """Simulate ``n_steps`` periods (plus 5 %) of the periodic gait from its touchdown state (adaptive)."""
-    from jaxwalk.simulate import make_state
-
     q, qd = sm.full_state(jnp.asarray(gait.x), p, config.knee)
     t_final = float(gait.period) * (n_steps + 0.05)
     return simulate(p, make_state(q, qd), config, t_final=t_final, out_dt=out_dt, check=False)
