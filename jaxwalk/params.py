@@ -118,8 +118,9 @@ class WalkerConfig:
             reported and flagged when above ``newton_tol``).
         newton_tol: relative size of the last Newton update above which a step counts as unconverged.
         jac_every: rebuild the Newton Jacobian every this many steps (1 = every step).
-        substeps: a step whose Newton budget did not converge is redone as this many substeps,
-            each with a fresh Newton matrix (1 = never).
+        substeps: a step whose simplified Newton did not converge is redone by full Newton (the
+            matrix rebuilt at every iterate), and if that fails too as this many substeps (1 = no
+            fallback).
         max_steps_per_output: adaptive runs: step budget per output interval (exceeding it is
             flagged as an integrator failure).
         contact: ground contact on (tests switch it off to check energy conservation).

@@ -159,10 +159,15 @@ def _advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu, iters: int
 
 
 def _robust_advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu):
-    """:func:`_advance`, redone as ``config.substeps`` substeps when Newton did not converge.
+    """:func:`_advance`, with two fallbacks when its simplified Newton did not converge.
 
-    The substeps rebuild the Newton matrix at every iterate and get four times the Newton budget
-    (``lax.cond``: only paid when taken in a single simulation; under ``vmap`` both branches run).
+    First the same step again by full Newton (the Newton matrix rebuilt at every iterate, four times
+    the budget): it converges to the same Radau step, so whether a step takes this branch changes its
+    result only at the Newton tolerance (the step map stays smooth in the parameters when a
+    neighbouring parameter value tips a step over ``newton_tol``; substeps there made it jump by their
+    truncation error, ~1e-8 s in the step period). If that also fails, ``config.substeps`` substeps
+    with full Newton. ``lax.cond``: only paid when taken in a single simulation; under ``vmap`` every
+    branch runs.
     """
     res = _advance(p, config, st, h, lu, config.newton_iters)[:6]
     if config.substeps == 1:
@@ -181,7 +186,11 @@ def _robust_advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu):
         (s, e, f), _ = jax.lax.scan(sub, (st, jnp.zeros(()), jnp.zeros(2)), None, length=config.substeps)
         return s.q, s.qd, s.a, s.dissipated, e, f
 
-    return jax.lax.cond(res[4] > config.newton_tol, substepped, lambda: res)
+    def full_newton():
+        r = _advance(p, config, st, h, jac, 4 * config.newton_iters)[:6]
+        return jax.lax.cond(r[4] > config.newton_tol, substepped, lambda: r)
+
+    return jax.lax.cond(res[4] > config.newton_tol, full_newton, lambda: res)
 
 
 def _commit(p: WalkerParams, config: WalkerConfig, st: State, h, res, accept=True):
