@@ -1,21 +1,26 @@
 """The walker's step-to-step (Poincare) map on the touchdown section, for periodic gaits.
 
-Section: the instant the swing foot's lowest point reaches the ground (y = 0, from above) with its
-contact switched on (its knee extended below ``scuff_angle``) - the start of heel strike in the
-compliant model. (The four-bar walker's swing foot passes a fraction of a millimetre below ground level
-mid-swing, while its flexed knee keeps its contact off; that crossing is not a touchdown.) It is a
-smooth event of a smooth vector field, unlike "the
-normal force switches on" (a threshold of a steep function of the same quantity).
+Section: the instant the swing foot's lowest point descends through the section height
+``SECTION_WIDTHS * pen_width`` (0.2 mm for the defaults) with its contact switched on (its knee
+extended below ``scuff_angle``): just before heel strike, where the smoothed ground force is still
+3e-14 N, so the section is a smooth event of the smooth free-swing motion. At y = 0 the softplus ramp
+of the force is already steep (0.2 N and rising e-fold per 7 um): a section there made the map rough
+in the parameters at the 1e-9 s level (measured: cubic fits of the swing knee's velocity at the
+touchdown over slopes 2e-6 rad apart left 6.7e-6 rad/s residuals, against 5e-13 rad/s ten samples
+earlier), too rough for central differences. The four-bar walker's swing foot passes a fraction of a
+millimetre below ground level mid-swing, while its flexed knee keeps its contact off: that crossing
+is not a touchdown.
 
 Reduced state on the section, legs relabelled so that leg 1 is the one touching down:
 ``x = [theta_1f, theta_1k, theta_2f, theta_2k, xd_h, yd_h, theta_1f', theta_1k', theta_2f', theta_2k']``.
 x_h is removed (translation invariance: leg 1 touches down at x = 0) and y_h follows from the section
-constraint (leg 1's lowest point at y = 0), so no trivial Floquet multiplier remains.
+constraint (leg 1's lowest point at the section height), so no trivial Floquet multiplier remains.
 
 The map integrates with fixed steps (:func:`jaxwalk.simulate.simulate_states`), so it is a smooth
 function of ``x`` and of the parameters (an adaptive step sequence would make it piecewise smooth and
-cap Newton's residual near the tolerance), locates the next touchdown between output samples by
-Newton on the length of one extra Radau step, and relabels the legs.
+cap Newton's residual near the tolerance), locates the next touchdown between two samples by Newton
+on a Hermite interpolant of the samples (:func:`_hermite`: C1 when the touchdown moves to the next
+sample), and relabels the legs.
 """
 
 from __future__ import annotations
@@ -23,22 +28,68 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxwalk.integrator import newton_lu
 from jaxwalk.kinematics import lowest_points
 from jaxwalk.params import WalkerConfig, WalkerParams
-from jaxwalk.simulate import _advance, make_state, prepare, simulate_states
-from jaxwalk.walker import stiff_jacobian
+from jaxwalk.simulate import make_state, prepare, simulate_states
+from jaxwalk.walker import acceleration
 
 N_REDUCED = 10
-# Every integration step is a sample searched for the touchdown, so the final (event) step is at most
-# two integration steps long: with 10 steps per sample it was up to 1 ms, and the map jumped by that
-# step's local error whenever the touchdown moved into the next sample (measured: central differences
-# of the period in the slope 4e-3 off the implicit derivative at h = 1e-4 rad, noisy below).
+# Every integration step is a sample searched for the touchdown, and the touchdown is interpolated
+# within one integration step (with 10 steps per sample and a Radau event step the map jumped by that
+# step's local error whenever the touchdown moved into the next sample: central differences of the
+# period in the slope were 4e-3 off the implicit derivative at h = 1e-4 rad).
 SAVE_EVERY = 1
 N_SAMPLES = 9000  # samples searched: 0.9 s at dt = 1e-4 (default steps take 0.72-0.76 s)
 T_MIN = 0.3  # [s] the swing foot leaves the ground and flexes first: ignore earlier crossings
-EVENT_NEWTON = 6  # Newton iterations on the sub-step length locating the touchdown
+EVENT_NEWTON = 8  # Newton iterations on the time within the sample interval locating the touchdown
+SECTION_WIDTHS = 20.0  # section height in ground-smoothing widths (the force scales as exp(-1.5 y / w))
 _SWAP = jnp.array([0, 1, 4, 5, 2, 3])
+
+
+def section_height(p: WalkerParams):
+    """Height of the section [m]: the swing foot's lowest point there, descending, is a touchdown."""
+    return SECTION_WIDTHS * p.pen_width
+
+
+def _hermite(q, v, a, d, pd, h):
+    """Dense output on one sample interval [0, h] from its two end samples (leading axis 2).
+
+    Positions: the quintic Hermite interpolant of (q, v, a) at both ends; velocities: its derivative;
+    dissipated energy: the cubic Hermite of (d, pd). Matching values *and* derivatives at the samples,
+    consecutive intervals join with continuous first derivatives, so the map is C1 in the state and
+    the parameters when the touchdown moves from one interval to the next (a Radau step of the
+    touchdown's length is not: its derivative in the length differs from the vector field by the
+    step's O(h^3) error, and the map had kinks that broke central differences at the 1e-4 level).
+    Returns ``tau -> (q, v, dissipated)``.
+    """
+
+    def pos(tau):
+        s = tau / h
+        s2, s3 = s * s, s * s * s
+        s4, s5 = s3 * s, s3 * s2
+        w = (
+            1 - 10 * s3 + 15 * s4 - 6 * s5,
+            h * (s - 6 * s3 + 8 * s4 - 3 * s5),
+            h * h * (s2 - 3 * s3 + 3 * s4 - s5) / 2,
+            10 * s3 - 15 * s4 + 6 * s5,
+            h * (-4 * s3 + 7 * s4 - 3 * s5),
+            h * h * (s3 - 2 * s4 + s5) / 2,
+        )
+        return w[0] * q[0] + w[1] * v[0] + w[2] * a[0] + w[3] * q[1] + w[4] * v[1] + w[5] * a[1]
+
+    def dense(tau):
+        qt, vt = jax.jvp(pos, (tau,), (jnp.ones_like(tau),))
+        s = tau / h
+        s2, s3 = s * s, s * s * s
+        dt = (
+            (1 - 3 * s2 + 2 * s3) * d[0]
+            + h * (s - 2 * s2 + s3) * pd[0]
+            + (3 * s2 - 2 * s3) * d[1]
+            + h * (s3 - s2) * pd[1]
+        )
+        return qt, vt, dt
+
+    return dense
 
 
 def section_state(traj, i, foot: int):
@@ -50,10 +101,10 @@ def section_state(traj, i, foot: int):
 
 
 def full_state(x, p: WalkerParams, knee: str):
-    """(q, qd) on the section from the reduced state x (leg 1 touching down at the origin)."""
+    """(q, qd) on the section from the reduced state x (leg 1 touching down above the origin)."""
     q0 = jnp.concatenate([jnp.zeros(2), x[:4]])
     lp = lowest_points(q0, p, knee)[0]
-    return q0.at[0].set(-lp[0]).at[1].set(-lp[1]), x[4:]
+    return q0.at[0].set(-lp[0]).at[1].set(section_height(p) - lp[1]), x[4:]
 
 
 def reduce(q, qd):
@@ -78,47 +129,47 @@ def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAM
         reports non-convergence).
 
     The touchdown time inside the bracketing sample interval is the root of the swing foot's height
-    after one extra Radau step of length tau, found by ``jax.lax.custom_root`` so that derivatives of
-    the map (Floquet multipliers, implicit gradients) need first derivatives of the step only.
+    on the samples' Hermite interpolant (:func:`_hermite`), found by ``jax.lax.custom_root`` so that
+    derivatives of the map (Floquet multipliers, implicit gradients) do not unroll its Newton.
     """
     knee = config.knee
     p = prepare(p, config)
     q, qd = full_state(x, p, knee)
     traj = simulate_states(p, make_state(q, qd), config, n_samples, SAVE_EVERY)
-    y = jax.vmap(lambda qq: lowest_points(qq, p, knee)[1, 1])(traj.q)
+    y_sec = section_height(p)
+    y = jax.vmap(lambda qq: lowest_points(qq, p, knee)[1, 1])(traj.q) - y_sec
     # a touchdown needs the swing foot's contact switched on (its knee extended below scuff_angle):
     # the four-bar walker's swing foot dips below ground level mid-swing while its knee is flexed
     armed = traj.q[1:, 5] < p.scuff_angle
     cross = (traj.t[:-1] > T_MIN) & (y[:-1] > 0) & (y[1:] <= 0) & armed
     found = jnp.any(cross)
     k = jnp.argmax(cross)
-    st = jax.tree.map(lambda a: a[k], traj)  # its stage guess is the acceleration at the sample
-    h_sample = SAVE_EVERY * p.dt
-    lu = jax.lax.stop_gradient(newton_lu(lambda a, b: stiff_jacobian(a, b, p, config), st.q, st.qd, h_sample))
-
-    def advance(tau):
-        return _advance(p, config, st, tau, lu, 3 * config.newton_iters)
+    h = SAVE_EVERY * p.dt
+    ends = jax.tree.map(lambda a: a[jnp.stack([k, k + 1])], traj)
+    acc, aux = jax.vmap(lambda qq, vv: acceleration(qq, vv, p, config))(ends.q, ends.qd)
+    dense = _hermite(ends.q, ends.qd, acc, ends.dissipated, aux["p_diss"], h)
 
     def height(tau):
-        return lowest_points(advance(tau)[0], p, knee)[1, 1]
+        return lowest_points(dense(tau)[0], p, knee)[1, 1] - y_sec
 
     def solve(f, tau_init):
         def newton(tau, _):
             g, dg = jax.jvp(f, (tau,), (jnp.ones_like(tau),))
-            return jnp.clip(tau - g / dg, 0.0, 2.0 * h_sample), None
+            return jnp.clip(tau - g / dg, 0.0, h), None
 
         return jax.lax.scan(newton, tau_init, None, length=EVENT_NEWTON)[0]
 
     def tangent_solve(g, r):
         return r / jax.jvp(g, (jnp.zeros_like(r),), (jnp.ones_like(r),))[1]
 
-    tau0 = jax.lax.stop_gradient(h_sample * y[k] / (y[k] - y[k + 1]))
+    tau0 = jax.lax.stop_gradient(h * y[k] / (y[k] - y[k + 1]))
     tau = jax.lax.custom_root(height, tau0, solve, tangent_solve)
-    q1, v1, _, diss, *_ = advance(tau)
+    q1, v1, diss = dense(tau)
+    st_t = traj.t[k]
     x_next = reduce(q1[_SWAP], v1[_SWAP])
     return dict(
         x_next=jnp.where(found, x_next, jnp.nan),
-        period=st.t + tau,
+        period=st_t + tau,
         dissipated=diss,
         advance=q1[0] - q[0],
         found=found,
