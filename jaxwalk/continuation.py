@@ -43,7 +43,7 @@ def follow_gait(p: WalkerParams, config: WalkerConfig, slopes_deg, x0=None, stre
     Args:
         p: parameters (its slope is replaced); config: static configuration.
         slopes_deg: slopes [deg], paper sign (e.g. ``np.linspace(-1, -0.3, 15)``).
-        x0: guess for the first slope (default :func:`jaxwalk.periodic.section_guess`).
+        x0: guess for the first slope (default :func:`jaxwalk.periodic.gait_guess`).
         stream: progress output (default stderr; ``False`` for none).
     Returns:
         one dict per slope: ``slope_deg``, ``converged``, ``residual``, ``spectral_radius``,
@@ -52,7 +52,7 @@ def follow_gait(p: WalkerParams, config: WalkerConfig, slopes_deg, x0=None, stre
         gait.
     """
     stream = sys.stderr if stream is None else stream
-    x = periodic.section_guess(p.replace(slope=math.radians(slopes_deg[0])), config) if x0 is None else x0
+    x = periodic.gait_guess(p.replace(slope=math.radians(slopes_deg[0])), config) if x0 is None else x0
     out = []
     start = time.perf_counter()
     for k, s in enumerate(slopes_deg):

@@ -82,7 +82,9 @@ def find_fixed_point(
 
     Each Newton iteration evaluates ``P`` and ``dP/dx`` in one forward-mode pass; the iteration that
     finds the residual below ``tol`` has the Jacobian at the fixed point, which gives the Floquet
-    multipliers at no extra cost. Those are outside the differentiated path (``custom_root``'s
+    multipliers at no extra cost, and still takes its Newton update (a free polish: the returned
+    point's residual is then near the map's rounding level, 1e-13 for the walker, not just below
+    ``tol``). Those are outside the differentiated path (``custom_root``'s
     auxiliary output): their derivatives are zero unless ``differentiable_multipliers`` recomputes
     ``dP/dx`` at the root (its derivatives then need second derivatives of the map).
 
@@ -122,8 +124,11 @@ def find_fixed_point(
             jac, r = _jacfwd_and_value(f, x)
             rnorm = jnp.max(jnp.abs(r))
             dx = jnp.linalg.solve(jac, r)
-            stop = ~(rnorm > tol) | ~jnp.all(jnp.isfinite(dx))  # converged, or a NaN residual/update
-            return i + 1, jnp.where(stop, x, x - dx), jac, stop
+            finite = jnp.all(jnp.isfinite(dx))
+            stop = ~(rnorm > tol) | ~finite  # converged, or a NaN residual/update
+            # the update is taken on the converged iteration too (it is already paid for): the
+            # returned fixed point is then accurate to the map's rounding, not just to ``tol``
+            return i + 1, jnp.where(finite, x - dx, x), jac, stop
 
         init = (0, x_init, jnp.full((n, n), jnp.nan, x_init.dtype), jnp.asarray(False))
         _, x, jac, _ = jax.lax.while_loop(cond, body, init)

@@ -29,6 +29,7 @@ from jaxwalk.validate import validate
 TOL = 1e-11  # Newton stops once max |P(x) - x| is below this
 ITERS = 12  # Newton budget
 SETTLE_S = 3.0  # [s] walked from the initial state before the section guess is taken
+REFINE_STEPS = 4  # step-map iterations on the walked guess before Newton (see gait_guess)
 
 
 @jax.tree_util.register_dataclass
@@ -140,17 +141,47 @@ def jitted_step_record(config: WalkerConfig):
 
 
 def solve(
-    p: WalkerParams, config: WalkerConfig, x0=None, *, iters: int = ITERS, tol: float = TOL
+    p: WalkerParams,
+    config: WalkerConfig,
+    x0=None,
+    *,
+    iters: int = ITERS,
+    tol: float = TOL,
+    refine: int = REFINE_STEPS,
 ) -> PeriodicGait:
-    """Host-side: validate, guess (if ``x0`` is None) and solve; compiled once per config.
+    """Host-side: validate, guess (if ``x0`` is None: :func:`gait_guess`) and solve; compiled once per config.
+
+    Args:
+        refine: step-map iterations applied to the walked guess before Newton (only when ``x0`` is
+            None; see :func:`gait_guess`).
 
     Raises:
-        ValueError: invalid parameters (see :func:`jaxwalk.validate.validate`), or no touchdown found
-            while walking for the guess (the walker fell).
+        ValueError: invalid parameters (see :func:`jaxwalk.validate.validate`), or the walker fell
+            while walking or iterating for the guess.
     """
     validate(p, config)
-    x0 = section_guess(p, config) if x0 is None else jnp.asarray(x0, jnp.float64)
+    x0 = gait_guess(p, config, refine) if x0 is None else jnp.asarray(x0, jnp.float64)
     return _jitted(config, iters, float(tol))(x0, p)
+
+
+def gait_guess(p: WalkerParams, config: WalkerConfig, refine: int = REFINE_STEPS) -> np.ndarray:
+    """:func:`section_guess`, then ``refine`` applications of the step map.
+
+    A stable gait attracts the map's iterates, each step shrinking the distance by about the spectral
+    radius (0.41 pin, 0.56 four-bar at -1 deg): Newton from the walked guess alone diverged for the
+    four-bar walker (0.05 away), and converges after the iterations.
+
+    Raises:
+        ValueError: the walker fell while walking or while iterating the map.
+    """
+    x = section_guess(p, config)
+    if refine:
+        x = iterate(x, p, config, refine)[-1]
+        if not np.all(np.isfinite(x)):
+            raise ValueError(
+                f"no periodic gait guess: the walker fell while iterating the step map ({refine} steps)"
+            )
+    return x
 
 
 def section_guess(p: WalkerParams, config: WalkerConfig, settle_s: float = SETTLE_S):
@@ -165,7 +196,7 @@ def section_guess(p: WalkerParams, config: WalkerConfig, settle_s: float = SETTL
     """
     tr = simulate(p, initial_state(p, config.knee), config, t_final=settle_s, out_dt=0.002)
     st = np.asarray(tr.status)
-    y, t = np.asarray(tr.contact_pos[:, :, 1]), np.asarray(tr.t)
+    y, t = np.asarray(tr.contact_pos[:, :, 1]) - float(sm.section_height(p)), np.asarray(tr.t)
     if st[-1] != 0 and (st[-1] & ~1):
         raise ValueError(f"no periodic gait guess: the walker fell while settling ({st[-1]})")
     knee = np.asarray(tr.q)[:, [3, 5]]
@@ -220,8 +251,9 @@ def gait_trajectory(gait: PeriodicGait, p: WalkerParams, config: WalkerConfig, n
 def gait_descriptors(gait: PeriodicGait, p: WalkerParams, config: WalkerConfig, n_steps: int = 2) -> dict:
     """Mean of :func:`jaxwalk.gait.step_descriptors` over ``n_steps`` steps simulated from the gait.
 
-    The first heel strike is the touchdown at t = 0 (detected a few samples later, when the normal
-    force passes the events threshold), so every simulated period is a complete step.
+    The first heel strike follows the section at t = 0 within a millisecond (the swing foot is 0.2 mm
+    above the ground there; the strike is detected when the normal force passes the events
+    threshold), so every simulated period is a complete step.
     """
     from jaxwalk.gait import DESCRIPTORS, step_descriptors
 

@@ -303,21 +303,15 @@ REFINE_STEPS = 8
 
 
 def gait_guess(p: WalkerParams, config: WalkerConfig, n_steps: int = REFINE_STEPS) -> np.ndarray:
-    """Section state near the periodic gait of ``p``: the section guess, then ``n_steps`` map iterations.
+    """Section state near the periodic gait of ``p`` (:func:`jaxwalk.periodic.gait_guess`).
 
     Raises:
         DesignFailure: the walker fell while walking for the guess or while iterating the map.
     """
     try:
-        x = periodic.section_guess(p, config)
+        return periodic.gait_guess(p, config, n_steps)
     except ValueError as err:
         raise DesignFailure(str(err)) from None
-    xs = periodic.iterate(x, p, config, n_steps)
-    if not np.all(np.isfinite(xs[-1])):
-        raise DesignFailure(
-            f"the walker fell while iterating the step map from the section guess ({n_steps} steps)"
-        )
-    return xs[-1]
 
 
 def failure_message(ev: Evaluation) -> str | None:

@@ -30,8 +30,11 @@ from optimize.objectives import (
 from optimize.params import make_parametrization
 
 GRAD_RTOL = 1e-5  # issue requirement: IFT gradient vs central differences of re-solved gaits
-FD_STEP = 1e-3  # [z units] central-difference step: truncation ~(1e-3)^2 * |f'''| ~1e-7 relative,
-# round-off ~1e-14 / 1e-3 relative to O(1) derivatives (Newton residual <= 1e-11 and quadratic)
+# [z units] central-difference step (<= 4e-8 m in b1..b4): the discrete step map is wrinkled on a fine
+# scale (its fixed steps meet the ground-force ramps at a phase that moves with the design; see
+# tests/test_periodic.py::check_gradient), so the differences must resolve it; round-off: the re-solved
+# gaits' residuals are ~1e-13 (Newton's last update is taken), i.e. ~1e-8 relative at this step
+FD_STEP = 1e-5
 
 
 # --- fast ----------------------------------------------------------------------------------------

@@ -24,7 +24,8 @@ RESIDUAL_TOL = 1e-9  # issue requirement
 DRIFT_TOL = 1e-6  # 20 steps from the fixed point stay within this of it
 ENERGY_RTOL = 1e-3  # COT = sin|slope| on a periodic gait
 GRAD_RTOL = 1e-5  # implicit gradient vs central differences of re-solved fixed points
-FD_STEPS = {"slope": 5e-6, "b1": 5e-7}  # [rad], [m] central-difference steps h (and 2h, Richardson)
+# central-difference steps [rad], [m]: small enough to resolve the discrete map (see check_gradient)
+FD_STEPS = {"slope": 3e-7, "b1": 3e-8}
 
 
 @functools.cache
@@ -64,21 +65,24 @@ def check_drift(g, p, cfg):
 def check_gradient(g, p, cfg, name):
     """The IFT derivative of the period along ``name`` and central differences of re-solved gaits.
 
-    Richardson extrapolation of the central differences at h and 2h, (4 D(h) - D(2h)) / 3, removes
-    their O(h^2) error (measured on the pin walker along the slope: D(1e-4) is 4e-3 and D(1e-5)
-    7e-6 away from the implicit derivative), leaving O(h^4) and the re-solves' residual (1e-11) / h.
+    The implicit derivative is the exact derivative of the discrete (fixed-step) step map. That map
+    is smooth but wrinkled on a fine scale: the ground force ramps up (and, at toe-off, down) with an
+    e-fold time of ~2e-5 s, shorter than the 1e-4 s step, so the map's value depends on where a ramp
+    falls on the time grid, with a small amplitude (the period ripples by ~4e-8 s) but a short period.
+    Measured on the pin walker along the slope: central differences of re-solved gaits are 0.85 %,
+    0.17 %, 0.05 %, 0.015 % off the implicit derivative at h = 1e-4, 3e-5, 1e-5, 1e-6 rad and
+    7e-8, 1e-7, 5e-7, 2e-6 at 3e-7, 1e-7, 3e-8, 1e-8 (the last ones limited by the re-solves' 1e-13
+    residuals); on the four-bar walker along b1 (-14.0009 s/m): 2.4e-5, 2.6e-6, 1.2e-6 at h = 1e-7,
+    3e-8, 1e-8 m. So the differences use h = 3e-7 rad (slope) and 3e-8 m (b1), where they resolve the
+    discrete map.
     """
     grad = derivative(cfg)(g.x, p, direction(p, name))
     val = float(getattr(p, name))
-
-    def central(h):
-        plus = periodic.solve(p.replace(**{name: val + h}), cfg, g.x)
-        minus = periodic.solve(p.replace(**{name: val - h}), cfg, g.x)
-        assert bool(plus.converged) and bool(minus.converged)
-        return (float(plus.period) - float(minus.period)) / (2 * h)
-
     h = FD_STEPS[name]
-    return float(grad), (4.0 * central(h) - central(2 * h)) / 3.0
+    plus = periodic.solve(p.replace(**{name: val + h}), cfg, g.x)
+    minus = periodic.solve(p.replace(**{name: val - h}), cfg, g.x)
+    assert bool(plus.converged) and bool(minus.converged)
+    return float(grad), (float(plus.period) - float(minus.period)) / (2 * h)
 
 
 @pytest.fixture(scope="module")
