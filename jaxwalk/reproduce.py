@@ -247,6 +247,20 @@ def _ratio(walks, key):
     return b / a if a else float("nan")
 
 
+def floquet_text(loss: dict) -> str:
+    """Report text of :func:`jaxwalk.continuation.loss_of_stability`'s result."""
+    if loss["slope_deg"] is not None:
+        return f"|lambda|max crosses 1 at {loss['slope_deg']:+.3f} deg ({loss['how']})"
+    last = loss["last_stable_deg"]
+    where = f"last stable periodic gait at {last:+.2f} deg" if last is not None else "no stable periodic gait"
+    return f"{where} ({loss['how']})"
+
+
+def _grid_step(slopes) -> float | None:
+    s = np.asarray(slopes, float)
+    return float(np.max(np.abs(np.diff(s)))) if s.size > 1 else None
+
+
 def report_rows(r: dict) -> list[dict]:
     """One row per claim in :data:`CLAIMS`: paper, jaxwalk, agreement, why."""
     kn, w, quick = r["knee"], r["walks"], r["quick"]
@@ -368,10 +382,9 @@ def report_rows(r: dict) -> list[dict]:
         ours += f" on slopes {s['slopes'][0]:+.2f}..{s['slopes'][-1]:+.2f} deg"
         val = lw["slope_deg"] if lw else None
         if "loss" in s:
-            lo = s["loss"]
-            ours += f"; Floquet: {_fmt(lo['slope_deg'], '+.3f')} deg ({lo['how']})"
-            if lo["slope_deg"] is not None:
-                val = lo["slope_deg"]
+            ours += "; Floquet: " + floquet_text(s["loss"])
+            if s["loss"]["slope_deg"] is not None:
+                val = s["loss"]["slope_deg"]
         if quick or val is None:
             agree = "not computed" if quick else "no"
         else:
@@ -383,9 +396,9 @@ def report_rows(r: dict) -> list[dict]:
             agree,
             "quick run: few steps and slopes, not a stability test. "
             if quick
-            else ""
-            + "The default parameter set is the lab's set A (the paper does not say which it used) and the "
-            "contact is compliant; both move the stability boundary.",
+            else f"slopes {_fmt(_grid_step(s['slopes']), '.2f')} deg apart bracket the boundary only that "
+            "closely. The default parameter set is the lab's set A (the paper does not say which it used) "
+            "and the contact is compliant; both move the stability boundary.",
         )
 
     def shallowest(k):

@@ -20,3 +20,19 @@ def test_reproduce_quick_writes_all_figures_and_every_claim(tmp_path, capsys):
         assert "nan" not in r["jaxwalk"].lower(), r
     # the quick run cannot decide the stability claims, and says so
     assert {r["agreement"] for r in rows if r["claim"].startswith("last stable")} == {"not computed"}
+
+
+def test_floquet_text_says_where_and_how_stability_is_lost():
+    from jaxwalk.reproduce import floquet_text
+
+    crossing = dict(slope_deg=-0.45, last_stable_deg=-0.5, how="unstable: a multiplier beyond -1", cot=0.0079)
+    assert floquet_text(crossing) == "|lambda|max crosses 1 at -0.450 deg (unstable: a multiplier beyond -1)"
+    lost = dict(
+        slope_deg=None, last_stable_deg=-0.6, how="the periodic gait was lost at -0.400 deg", cot=None
+    )
+    assert (
+        floquet_text(lost)
+        == "last stable periodic gait at -0.60 deg (the periodic gait was lost at -0.400 deg)"
+    )
+    never = dict(slope_deg=None, last_stable_deg=None, how="no converged gait", cot=None)
+    assert floquet_text(never) == "no stable periodic gait (no converged gait)"
