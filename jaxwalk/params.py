@@ -118,9 +118,11 @@ class WalkerConfig:
             reported and flagged when above ``newton_tol``).
         newton_tol: relative size of the last Newton update above which a step counts as unconverged.
         jac_every: rebuild the Newton Jacobian every this many steps (1 = every step).
-        substeps: a step whose simplified Newton did not converge is redone by full Newton (the
-            matrix rebuilt at every iterate), and if that fails too as this many substeps (1 = no
-            fallback).
+        substeps: a step whose simplified Newton did not converge is redone as this many substeps
+            with full Newton (the matrix rebuilt at every iterate; 1 = no fallback).
+        retry_same_step: first retry such a step by full Newton at the same step size, substeps
+            only if that fails too (keeps fixed-step results smooth in the parameters; the step map
+            of :mod:`jaxwalk.step_map` sets it).
         max_steps_per_output: adaptive runs: step budget per output interval (exceeding it is
             flagged as an integrator failure).
         contact: ground contact on (tests switch it off to check energy conservation).
@@ -133,6 +135,7 @@ class WalkerConfig:
     newton_tol: float = 1e-6
     jac_every: int = 1
     substeps: int = 4
+    retry_same_step: bool = False
     max_steps_per_output: int = 4000
     contact: bool = True
     kneecap: bool = True

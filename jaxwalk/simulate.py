@@ -159,15 +159,16 @@ def _advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu, iters: int
 
 
 def _robust_advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu):
-    """:func:`_advance`, with two fallbacks when its simplified Newton did not converge.
+    """:func:`_advance`, with fallbacks when its simplified Newton did not converge.
 
-    First the same step again by full Newton (the Newton matrix rebuilt at every iterate, four times
-    the budget): it converges to the same Radau step, so whether a step takes this branch changes its
-    result only at the Newton tolerance (the step map stays smooth in the parameters when a
-    neighbouring parameter value tips a step over ``newton_tol``; substeps there made it jump by their
-    truncation error, ~1e-8 s in the step period). If that also fails, ``config.substeps`` substeps
-    with full Newton. ``lax.cond``: only paid when taken in a single simulation; under ``vmap`` every
-    branch runs.
+    The fallback is ``config.substeps`` substeps with full Newton (the Newton matrix rebuilt at every
+    iterate, four times the budget). With ``config.retry_same_step`` the same step is first retried by
+    full Newton, and substepped only if that fails too: the retry converges to the same Radau step, so
+    whether a step needs it changes the result only at the Newton tolerance, and the result stays a
+    smooth function of the parameters when a neighbouring parameter value tips a step over
+    ``newton_tol`` (substeps change it by their truncation error: the step map's period jumped by
+    ~1e-9 s). The substeps are the more accurate at a violent impact, hence the default.
+    ``lax.cond``: only paid when taken in a single simulation; under ``vmap`` every branch runs.
     """
     res = _advance(p, config, st, h, lu, config.newton_iters)[:6]
     if config.substeps == 1:
@@ -186,11 +187,12 @@ def _robust_advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu):
         (s, e, f), _ = jax.lax.scan(sub, (st, jnp.zeros(()), jnp.zeros(2)), None, length=config.substeps)
         return s.q, s.qd, s.a, s.dissipated, e, f
 
-    def full_newton():
+    def retry():
         r = _advance(p, config, st, h, jac, 4 * config.newton_iters)[:6]
         return jax.lax.cond(r[4] > config.newton_tol, substepped, lambda: r)
 
-    return jax.lax.cond(res[4] > config.newton_tol, full_newton, lambda: res)
+    fallback = retry if config.retry_same_step else substepped
+    return jax.lax.cond(res[4] > config.newton_tol, fallback, lambda: res)
 
 
 def _commit(p: WalkerParams, config: WalkerConfig, st: State, h, res, accept=True):

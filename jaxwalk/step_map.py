@@ -25,6 +25,8 @@ sample), and relabels the legs.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 
@@ -133,6 +135,7 @@ def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAM
     derivatives of the map (Floquet multipliers, implicit gradients) do not unroll its Newton.
     """
     knee = config.knee
+    config = dataclasses.replace(config, retry_same_step=True)  # smooth in the parameters
     p = prepare(p, config)
     q, qd = full_state(x, p, knee)
     traj = simulate_states(p, make_state(q, qd), config, n_samples, SAVE_EVERY)

@@ -102,6 +102,18 @@ def test_pin_twenty_steps_from_the_fixed_point_stay_on_it(pin):
     check_drift(g, p, cfg)
 
 
+def test_pin_step_map_is_smooth_in_the_slope(pin):
+    """The step period over slopes 2e-6 rad apart is a parabola to rounding (measured: 1.7e-12 s fit
+    residual). With the section at y = 0 (inside the ground force's steep ramp) and substeps instead of
+    the same-step retry, the residual was 1e-9..4e-9 s: jumps that broke central differences."""
+    p, cfg, g = pin
+    rec = periodic.jitted_step_record(cfg)
+    ds = 2e-6 * np.arange(-3, 4)
+    period = np.array([float(rec(g.x, p.replace(slope=float(p.slope) + d))["period"]) for d in ds])
+    fit = np.polyval(np.polyfit(ds, period, 2), ds)
+    assert np.max(np.abs(period - fit)) < 1e-10
+
+
 @pytest.mark.slow  # the jvp of the solve is a second large compilation (5-15 min on 2 cores)
 def test_pin_implicit_gradient_wrt_slope_and_b1(pin):
     p, cfg, g = pin
