@@ -48,6 +48,12 @@ SECTION_WIDTHS = 20.0  # section height in ground-smoothing widths (the force sc
 _SWAP = jnp.array([0, 1, 4, 5, 2, 3])
 
 
+def smooth_config(config: WalkerConfig) -> WalkerConfig:
+    """``config`` with the same-step Newton retry (``retry_same_step``): fixed-step results then stay
+    smooth in the parameters (used by the step map and by objectives built on its section)."""
+    return dataclasses.replace(config, retry_same_step=True)
+
+
 def section_height(p: WalkerParams):
     """Height of the section [m]: the swing foot's lowest point there, descending, is a touchdown."""
     return SECTION_WIDTHS * p.pen_width
@@ -135,7 +141,7 @@ def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAM
     derivatives of the map (Floquet multipliers, implicit gradients) do not unroll its Newton.
     """
     knee = config.knee
-    config = dataclasses.replace(config, retry_same_step=True)  # smooth in the parameters
+    config = smooth_config(config)
     p = prepare(p, config)
     q, qd = full_state(x, p, knee)
     traj = simulate_states(p, make_state(q, qd), config, n_samples, SAVE_EVERY)

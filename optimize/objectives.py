@@ -122,7 +122,7 @@ class Evaluation:
 
 def stance_force(x, p: WalkerParams, config: WalkerConfig, n_steps: int = IMPACT_STEPS):
     """Normal force [N] of the striking foot (leg 1) at every fixed step of the impact window (n + 1,)."""
-    config = dataclasses.replace(config, retry_same_step=True)  # smooth in the design, as the step map
+    config = sm.smooth_config(config)
     p = prepare(p, config)
     q, qd = sm.full_state(x, p, config.knee)
     traj = simulate_steps(p, make_state(q, qd), config, n_steps, 1)
