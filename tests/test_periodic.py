@@ -30,13 +30,27 @@ FD_STEPS = {"slope": 3e-7, "b1": 3e-8}
 
 @functools.cache
 def derivative(cfg):
-    """jit of (x0, p, direction) -> d period / d p along direction (implicit, forward mode)."""
+    """(x0, p, direction) -> d period / d p along direction (implicit, forward mode), jitted.
+
+    Compiled with JAX's persistent compilation cache switched off: loading the four-bar program's
+    cached executable crashed the process (SIGSEGV, three times out of three with jax 0.10.2 on the
+    2-core CPU; compiled afresh it runs and gives the same derivative, -14.000862307 s/m along b1).
+    """
 
     def run(x0, p, direction):
         f = lambda q: periodic.periodic_gait(x0, q, cfg).period  # noqa: E731
         return jax.jvp(f, (p,), (direction,))[1]
 
-    return jax.jit(run)
+    jitted = jax.jit(run)
+
+    def call(*args):
+        jax.config.update("jax_enable_compilation_cache", False)
+        try:
+            return jitted(*args)
+        finally:
+            jax.config.update("jax_enable_compilation_cache", True)
+
+    return call
 
 
 def direction(p, name):
