@@ -89,13 +89,13 @@ def _hermite(q, v, a, d, pd, h):
         qt, vt = jax.jvp(pos, (tau,), (jnp.ones_like(tau),))
         s = tau / h
         s2, s3 = s * s, s * s * s
-        dt = (
+        dissipated = (
             (1 - 3 * s2 + 2 * s3) * d[0]
             + h * (s - 2 * s2 + s3) * pd[0]
             + (3 * s2 - 2 * s3) * d[1]
             + h * (s3 - s2) * pd[1]
         )
-        return qt, vt, dt
+        return qt, vt, dissipated
 
     return dense
 
