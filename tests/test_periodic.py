@@ -118,8 +118,8 @@ def test_pin_twenty_steps_from_the_fixed_point_stay_on_it(pin):
 
 def test_pin_step_map_is_smooth_in_the_slope(pin):
     """The step period over slopes 2e-6 rad apart is a parabola to rounding (measured: 1.7e-12 s fit
-    residual). With the section at y = 0 (inside the ground force's steep ramp) and substeps instead of
-    the same-step retry, the residual was 1e-9..4e-9 s: jumps that broke central differences."""
+    residual). With the section at y = 0 (inside the ground force's steep ramp) it was 1e-9..4e-9 s
+    (with either touchdown interpolation): a roughness that broke central differences."""
     p, cfg, g = pin
     rec = periodic.jitted_step_record(cfg)
     ds = 2e-6 * np.arange(-3, 4)
