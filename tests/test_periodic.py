@@ -30,27 +30,13 @@ FD_STEPS = {"slope": 3e-7, "b1": 3e-8}
 
 @functools.cache
 def derivative(cfg):
-    """(x0, p, direction) -> d period / d p along direction (implicit, forward mode), jitted.
-
-    Compiled with JAX's persistent compilation cache switched off: loading the four-bar program's
-    cached executable crashed the process (SIGSEGV, three times out of three with jax 0.10.2 on the
-    2-core CPU; compiled afresh it runs and gives the same derivative, -14.000862307 s/m along b1).
-    """
+    """jit of (x0, p, direction) -> d period / d p along direction (implicit, forward mode)."""
 
     def run(x0, p, direction):
         f = lambda q: periodic.periodic_gait(x0, q, cfg).period  # noqa: E731
         return jax.jvp(f, (p,), (direction,))[1]
 
-    jitted = jax.jit(run)
-
-    def call(*args):
-        jax.config.update("jax_enable_compilation_cache", False)
-        try:
-            return jitted(*args)
-        finally:
-            jax.config.update("jax_enable_compilation_cache", True)
-
-    return call
+    return jax.jit(run)
 
 
 def direction(p, name):
@@ -156,8 +142,20 @@ def test_gait_command_prints_and_writes_the_gait(pin, tmp_path, capsys):
     assert abs(d["period"] - s["period"]) < 2e-3 and abs(d["cot"] / s["sin_slope"] - 1) < 1e-2
 
 
+@pytest.fixture
+def no_persistent_cache():
+    """JAX's persistent compilation cache off for one test, back on after it."""
+    jax.config.update("jax_enable_compilation_cache", False)
+    yield
+    jax.config.update("jax_enable_compilation_cache", True)
+
+
 @pytest.mark.slow
-def test_fourbar_periodic_gait_drift_energy_and_gradients():
+def test_fourbar_periodic_gait_drift_energy_and_gradients(no_persistent_cache):
+    """Runs without the persistent compilation cache (~20 min, mostly compilation): with the cache
+    warm from an earlier run of this test, the process died by SIGSEGV three times out of three after
+    ~5 min (jax 0.10.2, 2-core CPU; the first run, which compiled everything, did not crash, and a
+    script compiling the implicit derivative with the cache off ran). Cause not isolated."""
     p = default_params(-1.0)
     cfg = WalkerConfig(knee="fourbar")
     g = periodic.solve(p, cfg)
