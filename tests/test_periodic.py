@@ -142,20 +142,13 @@ def test_gait_command_prints_and_writes_the_gait(pin, tmp_path, capsys):
     assert abs(d["period"] - s["period"]) < 2e-3 and abs(d["cot"] / s["sin_slope"] - 1) < 1e-2
 
 
-@pytest.fixture
-def no_persistent_cache():
-    """JAX's persistent compilation cache off for one test, back on after it."""
-    jax.config.update("jax_enable_compilation_cache", False)
-    yield
-    jax.config.update("jax_enable_compilation_cache", True)
-
-
 @pytest.mark.slow
-def test_fourbar_periodic_gait_drift_energy_and_gradients(no_persistent_cache):
-    """Runs without the persistent compilation cache (~20 min, mostly compilation): with the cache
-    warm from an earlier run of this test, the process died by SIGSEGV three times out of three after
-    ~5 min (jax 0.10.2, 2-core CPU; the first run, which compiled everything, did not crash, and a
-    script compiling the implicit derivative with the cache off ran). Cause not isolated."""
+def test_fourbar_periodic_gait_drift_energy_and_gradients():
+    """~20 min on 2 cores, mostly compilation. Known problem: after its first run (which completed),
+    every run of this test on the development machine died by SIGSEGV inside JAX/XLA (no Python
+    traceback; 4-4.4 GB RSS), with the persistent compilation cache warm (at the implicit derivative's
+    compile) or off (earlier); a script that compiled the derivative without the cache and without
+    iterating the step map first ran. Cause not isolated (README, Status)."""
     p = default_params(-1.0)
     cfg = WalkerConfig(knee="fourbar")
     g = periodic.solve(p, cfg)
