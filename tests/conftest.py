@@ -10,6 +10,8 @@ from pathlib import Path
 
 import jax
 
+import jaxwalk  # noqa: F401  (sets XLA_FLAGS before JAX's backend starts: jaxwalk/_xla.py)
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 jax.config.update("jax_enable_x64", True)

@@ -144,11 +144,9 @@ def test_gait_command_prints_and_writes_the_gait(pin, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_fourbar_periodic_gait_drift_energy_and_gradients():
-    """~20 min on 2 cores, mostly compilation. Known problem: after its first run (which completed),
-    every run of this test on the development machine died by SIGSEGV inside JAX/XLA (no Python
-    traceback; 4-4.4 GB RSS), with the persistent compilation cache warm (at the implicit derivative's
-    compile) or off (earlier); a script that compiled the derivative without the cache and without
-    iterating the step map first ran. Cause not isolated (README, Status)."""
+    """~17 min on 2 cores, mostly compilation. Before jaxwalk/_xla.py switched XLA:CPU's fusion
+    emitters off, six runs in a row died by SIGSEGV (a stack overflow in XLA's JIT linker, found with
+    gdb); with the flag it passed (1021 s)."""
     p = default_params(-1.0)
     cfg = WalkerConfig(knee="fourbar")
     g = periodic.solve(p, cfg)
