@@ -30,12 +30,13 @@ FLAG = "--xla_cpu_use_fusion_emitters=false"
 
 def configure(environ=None) -> bool:
     """Add :data:`FLAG` to ``XLA_FLAGS`` unless the user set it; returns whether it was added."""
-    environ = os.environ if environ is None else environ
+    live = environ is None
+    environ = os.environ if live else environ
     flags = environ.get("XLA_FLAGS", "")
     if environ.get("JAXWALK_KEEP_XLA_FLAGS") or "xla_cpu_use_fusion_emitters" in flags:
         return False
     environ["XLA_FLAGS"] = f"{flags} {FLAG}".strip()
-    if _backend_running():
+    if live and _backend_running():
         warnings.warn(
             "jaxwalk was imported after JAX started its backend, so XLA ignores "
             f"XLA_FLAGS={FLAG}; the four-bar walker's large programs may then crash XLA:CPU "
