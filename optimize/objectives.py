@@ -33,10 +33,12 @@ reverse pass through a rollout. With J at x* (Newton's last Jacobian, which
 tangents through one step map), ``dx*/dz = (I - J)^-1 P_p`` (the IFT); the impact's tangent is one
 4-tangent jvp of the 50 ms rollout along (dx*, dp). The spectral radius' tangent is
 ``d|lambda| = Re(conj(lambda) w^H dJ v) / |lambda|`` (v, w^H: right / left eigenvectors with w^H v = 1),
-where ``dJ v`` along a design direction is a second directional derivative of P: a jvp (along
-(dx*_i, dp_i), 4 tangents) of the jvp along Re v, Im v (2 tangents). Computing J through autodiff of
-the multipliers instead (``jax.jvp`` of ``periodic_gait(differentiable_multipliers=True)``) would
-differentiate the whole 10-column Jacobian: 40 second-order tangent pairs instead of 8.
+where ``dJ v`` along a design direction is a second directional derivative of P. It is taken as a
+central difference of the first-order product ``J v`` (2 tangents, Re v and Im v) at the 8 points
+``(x* +- h dx*_i, p(z +- h e_i))``, so the program needs first derivatives of the map only: the
+exact route (a jvp of the jvp, 8 second-order tangent pairs) ran out of memory while compiling
+(> 14 GB on the 23 GB machine), and autodiff of the multipliers would differentiate all 10 columns
+of J. ``h = ObjectiveSpec.rho_step``; see RHO_STEP for its measured truncation and round-off.
 
 The plain objectives (:func:`impact_objective`, :func:`efficiency_objective`,
 :func:`combined_objective`) are pure, traceable functions of (z, x0, base) for readers and for
@@ -61,6 +63,7 @@ from jaxwalk.simulate import make_state, prepare, simulate_steps
 from optimize.params import N_DESIGN, Parametrization
 
 IMPACT_STEPS = 500  # fixed steps after the touchdown section in the impact window (50 ms at dt = 1e-4)
+RHO_STEP = 1e-4  # [z units] central-difference step of J v in the spectral radius' gradient (measured below)
 
 
 @jax.tree_util.register_dataclass
@@ -74,6 +77,8 @@ class ObjectiveSpec:
         w_stability: weight of the penalty ``relu(rho - rho_max)^2``.
         rho_max: spectral radius above which the penalty acts [-].
         temperature: log-sum-exp temperature as a fraction of the weight [-].
+        rho_step: central-difference step [z units] of ``J v`` in the spectral radius' gradient
+            (:func:`_rho_tangents`).
     """
 
     w_impact: jax.Array = 1.0
@@ -81,6 +86,7 @@ class ObjectiveSpec:
     w_stability: jax.Array = 100.0
     rho_max: jax.Array = 0.9
     temperature: jax.Array = 0.05
+    rho_step: jax.Array = RHO_STEP
 
     @classmethod
     def make(cls, **kw) -> ObjectiveSpec:
@@ -166,7 +172,7 @@ def efficiency_objective(z, x0, base: WalkerParams, par: Parametrization, config
 
     ``jax.jvp`` of it differentiates the multipliers (``differentiable_multipliers``: second
     derivatives of the map, all 10 columns); :func:`evaluate` computes the same derivative from 8
-    second-order tangents instead.
+    first-order tangents instead (central differences of J v).
     """
     return periodic_gait(x0, par.params(z, base), config, differentiable_multipliers=True).spectral_radius
 
@@ -188,36 +194,62 @@ def _tangents(z, base, par):
     return jax.vmap(lambda e: jax.jvp(lambda zz: par.params(zz, base), (z,), (e,))[1])(basis)
 
 
-def _rho_tangents(gait: PeriodicGait, p, dx, dps, config):
-    """d rho along each design direction (4,): ``Re(conj(lam) w^H dJ v) / |lam|``."""
-    jac = gait.jacobian
+def spectral_radius_tangents(map_fn, x, z, jac, dx, h):
+    """Directional derivatives of the spectral radius of a fixed point's Jacobian (first-order only).
+
+    For a map ``x_next = map_fn(x, z)`` with fixed point ``x`` at ``z``, Jacobian ``jac = dP/dx`` there
+    and IFT tangents ``dx[i] = dx*/dz_i``: ``d rho / dz_i = Re(conj(lam) w^H dJ_i v) / |lam|`` with
+    (lam, v, w^H) the dominant eigenvalue and its right / left eigenvectors (``w^H v = 1``), and
+    ``dJ_i v`` the central difference of the first-order product ``J v`` (a jvp of ``map_fn`` along
+    Re v and Im v) at ``(x +- h dx_i, z +- h e_i)``. Truncation error O(h^2), round-off
+    ~eps(J v) / h. A simple dominant eigenvalue (or one complex-conjugate pair) is assumed.
+
+    Returns:
+        (len(z),) array.
+    """
     lam, vecs = jnp.linalg.eig(jac)
     k = jnp.argmax(jnp.abs(lam))
     v = vecs[:, k]
     w = jnp.linalg.inv(vecs)[k]  # left eigenvector row with w v = 1
     lam_k = lam[k]
-    x = gait.x
+    u = jnp.stack([v.real, v.imag])
 
-    def map_x(y, pp):
-        return sm.step_map(y, pp, config)[0]
+    def jv(zz, xx):  # J(xx, zz) applied to Re v and Im v: (2, n)
+        return jax.vmap(lambda ui: jax.jvp(lambda y: map_fn(y, zz), (xx,), (ui,))[1])(u)
 
-    def jv(xx, pp):  # J(xx, pp) applied to (Re v, Im v): (2, 10)
-        return jax.vmap(lambda u: jax.jvp(lambda y: map_x(y, pp), (xx,), (u,))[1])(
-            jnp.stack([v.real, v.imag])
-        )
-
-    d_jv = jax.vmap(lambda dxi, dpi: jax.jvp(jv, (x, p), (dxi, dpi))[1])(dx, dps)  # (4, 2, 10)
-    d_jv = d_jv[:, 0] + 1j * d_jv[:, 1]
-    d_lam = d_jv @ w
+    n_z = z.shape[0]
+    eye = jnp.eye(n_z, dtype=x.dtype)
+    zs = jnp.concatenate([z + h * eye, z - h * eye])
+    xs = jnp.concatenate([x + h * dx, x - h * dx])
+    jvs = jax.vmap(jv)(zs, xs)  # (2 n_z, 2, n)
+    d_jv = (jvs[:n_z] - jvs[n_z:]) / (2.0 * h)  # (n_z, 2, n)
+    d_lam = (d_jv[:, 0] + 1j * d_jv[:, 1]) @ w
     return jnp.real(jnp.conj(lam_k) * d_lam) / jnp.abs(lam_k)
+
+
+def _rho_tangents(gait: PeriodicGait, z, base, par: Parametrization, dx, config, h):
+    """d rho along each design direction (4,) on the walker (:func:`spectral_radius_tangents`).
+
+    First derivatives of the step map only: the exact second-order program (a jvp of the jvp) ran
+    out of memory while compiling (> 14 GB). ``gait.jacobian`` is the Jacobian at x* itself
+    (``periodic_gait(differentiable_multipliers=True)`` recomputes it there), so rho is the spectral
+    radius at the returned gait.
+    """
+
+    def map_fn(y, zz):
+        return sm.step_map(y, par.params(zz, base), config)[0]
+
+    return spectral_radius_tangents(map_fn, gait.x, z, gait.jacobian, dx, h)
 
 
 def _evaluate(
     z, x0, base, spec, par: Parametrization, config: WalkerConfig, grad: bool, rho_grad: bool = True
 ):
     p = par.params(z, base)
-    # the multipliers come from Newton's last Jacobian, which sits at the returned fixed point
-    gait = periodic_gait(x0, p, config)
+    # the Jacobian (and the multipliers) recomputed at the returned fixed point: Newton's own last
+    # Jacobian sits at the iterate before its final update, up to ``tol`` away. Nothing differentiates
+    # through this call (the tangents below are built by hand), so this is a first-order program.
+    gait = periodic_gait(x0, p, config, differentiable_multipliers=True)
     x = jax.lax.stop_gradient(gait.x)
     rho = gait.spectral_radius
     if grad:
@@ -228,7 +260,9 @@ def _evaluate(
             lambda dxi, dpi: jax.jvp(lambda xx, pp: impact_of_gait(xx, pp, config, spec), (x, p), (dxi, dpi)),
             out_axes=((None, None), 0),
         )(dx, dps)
-        d_rho = _rho_tangents(gait, p, dx, dps, config) if rho_grad else jnp.zeros(N_DESIGN)
+        d_rho = (
+            _rho_tangents(gait, z, base, par, dx, config, spec.rho_step) if rho_grad else jnp.zeros(N_DESIGN)
+        )
         # the combined objective is a scalar function of (impact, rho): chain rule by one more jvp
         d_obj = jax.vmap(lambda a, b: jax.jvp(lambda i, r: combine(i, r, spec)[0], (imp, rho), (a, b))[1])(
             d_imp, d_rho
@@ -279,10 +313,9 @@ def evaluate(
         base: the walker (its slope is the design slope); spec: weights; par: the parametrization;
         config: static configuration (``knee="fourbar"``).
         grad: also compute d objective / dz by the IFT (one forward pass, 4 tangents).
-        rho_grad: include the spectral radius' gradient (the 8 second-order tangents). Its program
-            is the expensive one to compile (measured on the 2-core machine under load: > 20 min and
-            > 14 GB); False treats rho as constant in the gradient (impact-only gradient; the
-            objective's value still includes rho and the penalty).
+        rho_grad: include the spectral radius' gradient (16 first-order tangents: central
+            differences of J v, see :func:`_rho_tangents`); False treats rho as constant in the
+            gradient (impact-only gradient; the objective's value still includes rho and the penalty).
     Returns:
         :class:`Evaluation` (nothing raises: check ``ok``; :func:`check` turns it into a message).
     """

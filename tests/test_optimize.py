@@ -54,6 +54,63 @@ def test_soft_peak_closed_forms():
     assert float(jnp.max(g)) <= s <= float(jnp.max(g)) + t * math.log(50)
 
 
+def _toy_map(c3):
+    """A 3-D map with a fixed point that moves with z (2,); dominant multiplier a complex pair (c3
+    small) or real (c3 = 0.9); the quadratic term makes J depend on x*, so both parts of the
+    directional derivative (along dx*/dz and along z) count."""
+
+    def step(x, z):
+        a, th = 0.6 + 0.1 * z[0], 0.5 + 0.2 * z[1]
+        m = jnp.array(
+            [
+                [a * jnp.cos(th), -a * jnp.sin(th), 0.0],
+                [a * jnp.sin(th), a * jnp.cos(th), 0.0],
+                [0.0, 0.0, 0.0],
+            ]
+        )
+        m = m.at[2, 2].set(c3 + 0.05 * z[0] * z[1])
+        b = jnp.array([0.1 * z[0], -0.05 * z[1], 0.02 * (z[0] + z[1])])
+        return m @ x + b + 0.1 * x**2
+
+    def fixed_point(z):
+        x = jnp.zeros(3)
+        for _ in range(40):  # Newton on P(x) - x
+            j = jax.jacfwd(step)(x, z)
+            x = x - jnp.linalg.solve(j - jnp.eye(3), step(x, z) - x)
+        return x
+
+    return step, fixed_point
+
+
+@pytest.mark.parametrize("c3", [0.1, 0.9], ids=["complex-pair", "real"])
+def test_spectral_radius_tangents_match_central_differences_on_a_smooth_map(c3):
+    """The first-order route to d rho / dz (central differences of J v at x* +- h dx*, z +- h e_i)
+    against central differences of rho itself (re-solved fixed points, h = 1e-6): the toy map is
+    smooth, so both converge; O(h^2) truncation at h = 1e-4 gives ~1e-8."""
+    from optimize.objectives import spectral_radius_tangents
+
+    step, fixed_point = _toy_map(c3)
+
+    def rho(z):
+        x = fixed_point(z)
+        return jnp.max(jnp.abs(jnp.linalg.eigvals(jax.jacfwd(step)(x, z))))
+
+    z = jnp.array([0.3, -0.2])
+    x = fixed_point(z)
+    jac = jax.jacfwd(step)(x, z)
+    assert float(jnp.max(jnp.abs(step(x, z) - x))) < 1e-14
+    p_z = jax.jacfwd(step, argnums=1)(x, z)  # (3, 2)
+    dx = jnp.linalg.solve(jnp.eye(3) - jac, p_z).T  # (2, 3): the IFT
+    lam = np.linalg.eigvals(np.asarray(jac))
+    top = lam[np.argsort(-np.abs(lam))[:2]]
+    assert (abs(top[0].imag) > 0.1) == (c3 < 0.5)  # the case the parametrisation names
+    got = np.asarray(spectral_radius_tangents(step, x, z, jac, dx, 1e-4))
+    h = 1e-6
+    fd = np.array([(float(rho(z + h * e)) - float(rho(z - h * e))) / (2 * h) for e in np.eye(2)])
+    assert np.linalg.norm(fd) > 1e-2
+    np.testing.assert_allclose(got, fd, rtol=0, atol=1e-7 * np.linalg.norm(fd))
+
+
 def test_combine_penalty_acts_above_rho_max_only():
     spec = ObjectiveSpec.make(w_impact=2.0, w_efficiency=3.0, w_stability=10.0, rho_max=0.9)
     obj, pen = combine(jnp.asarray(1.5), jnp.asarray(0.5), spec)
