@@ -4,7 +4,7 @@
    away from Table I (z = ``STEP_Z`` on every coordinate), warm-started from Table I's periodic gait,
    with ``grad=False`` (the objective: Newton on the four-bar step map, impact window, spectral radius)
    and ``grad=True`` (the same plus the IFT gradient: 4 tangents through one step map, the impact
-   window's jvp and 8 second-order tangents for the spectral radius). Compile time separately (first
+   window's jvp and the spectral radius' 16 first-order tangents). Compile time separately (first
    call), then the median of ``--repeats`` runs after ``block_until_ready``; the figure is the ratio
    (target <= 3).
 2. **Gradient method vs derivative-free.** Both start from Table I with the same budget, counted in
@@ -87,10 +87,10 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-baseline", action="store_true", help="only the gradient/objective cost")
     ap.add_argument("--json", help="write the figures here")
     ap.add_argument(
-        "--rho-gradient",
+        "--impact-only",
         action="store_true",
-        help="full objective with the spectral radius' gradient (second-order program: ran out of memory "
-        "compiling on the 23 GB development machine); default: impact only",
+        help="the impact objective alone (w_efficiency = w_stability = 0, no spectral-radius gradient); "
+        "default: the combined objective of examples/optimize.toml",
     )
     args = ap.parse_args(argv)
 
@@ -102,9 +102,8 @@ def main(argv=None) -> int:
     base = default_params(-1.0)
     config = WalkerConfig(knee="fourbar")
     par = make_parametrization(base)
-    spec = (
-        ObjectiveSpec.make() if args.rho_gradient else ObjectiveSpec.make(w_efficiency=0.0, w_stability=0.0)
-    )
+    rho_gradient = not args.impact_only
+    spec = ObjectiveSpec.make(w_efficiency=0.0, w_stability=0.0) if args.impact_only else ObjectiveSpec.make()
     x_guess = gait_guess(base, config)
     ev0 = evaluate(np.zeros(4), x_guess, base, spec, par, config, grad=False)
     if failure_message(ev0):
@@ -114,7 +113,7 @@ def main(argv=None) -> int:
     z1 = np.full(4, STEP_Z)
     c_val, t_val, ev_val = timed(lambda: evaluate(z1, x0, base, spec, par, config, grad=False), args.repeats)
     c_grad, t_grad, ev_grad = timed(
-        lambda: evaluate(z1, x0, base, spec, par, config, grad=True, rho_grad=args.rho_gradient), args.repeats
+        lambda: evaluate(z1, x0, base, spec, par, config, grad=True, rho_grad=rho_gradient), args.repeats
     )
     ratio = t_grad / t_val
     figures = dict(
@@ -143,7 +142,7 @@ def main(argv=None) -> int:
             par,
             spec,
             x0,
-            settings=LoopSettings(max_iters=iters, patience=iters, rho_gradient=args.rho_gradient),
+            settings=LoopSettings(max_iters=iters, patience=iters, rho_gradient=rho_gradient),
             stream=sys.stdout,
         )
         t_adam = time.perf_counter() - t0

@@ -164,7 +164,11 @@ def _main(args) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    from jaxwalk.cli import _enable_compilation_cache
     from optimize.objectives import DesignFailure
+
+    # the four-bar value-and-gradient program takes ~25 min to compile on a 2-core CPU: keep it
+    _enable_compilation_cache()
 
     try:
         run_from_settings(settings(args))

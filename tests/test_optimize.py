@@ -1,10 +1,11 @@
 """optimize: objectives, loop, report and CLI.
 
 Fast tests check the pieces without a walker (the smooth peak's closed form, the penalty, the Adam
-loop and its failure handling on a stand-in evaluation, the CLI's settings). The four-bar tests are
-``slow``: the gradient of each objective against central differences of re-solved periodic gaits,
-and a short optimisation run (compiling the four-bar value-and-gradient program alone takes several
-minutes on the 2-core CPU; see the timings in tests/README or the optimize report).
+loop and its failure handling on a stand-in evaluation, the CLI's settings) and the spectral radius'
+first-order gradient formula on a smooth 3-D map. The four-bar tests are ``slow``: the gradient of
+each objective against central differences of re-solved periodic gaits, and a short optimisation run
+(compiling the four-bar value-and-gradient program alone takes ~25 min on the 2-core CPU; README,
+optimize section).
 """
 
 import argparse
@@ -247,20 +248,26 @@ def fourbar():
     return base, config, par, spec, x0
 
 
-def _central_differences(z, xs, fourbar, keys):
+@pytest.fixture(scope="module")
+def gradient_check(fourbar):
+    """Table I's evaluation with its gradient, and central differences of re-solved gaits (8 solves)."""
     from optimize.objectives import evaluate
 
-    base, config, par, spec, _ = fourbar
+    base, config, par, spec, x0 = fourbar
+    z = np.zeros(4)
+    ev = evaluate(z, x0, base, spec, par, config, grad=True)
+    assert bool(ev.ok), failure_message(ev)
+    keys = ("objective", "impact", "rho")
     fd = {k: [] for k in keys}
     for e in np.eye(4):
         plus, minus = (
-            evaluate(z + s * FD_STEP * e, xs, base, spec, par, config, grad=False) for s in (1, -1)
+            evaluate(z + s * FD_STEP * e, ev.gait.x, base, spec, par, config, grad=False) for s in (1, -1)
         )
         assert bool(plus.ok) and bool(minus.ok)
         assert max(float(plus.gait.residual), float(minus.gait.residual)) <= 1e-11
-        for k in fd:
+        for k in keys:
             fd[k].append((float(getattr(plus, k)) - float(getattr(minus, k))) / (2 * FD_STEP))
-    return fd
+    return ev, fd
 
 
 def _check(grad, fd):
@@ -271,33 +278,10 @@ def _check(grad, fd):
 
 
 @pytest.mark.slow
-def test_impact_gradient_matches_central_differences_of_resolved_gaits(fourbar):
-    """First derivatives of the step map only (rho_grad=False): the program that compiles here."""
-    from optimize.objectives import evaluate
-
-    base, config, par, spec, x0 = fourbar
-    z = np.zeros(4)
-    ev = evaluate(z, x0, base, spec, par, config, grad=True, rho_grad=False)
-    assert bool(ev.ok), failure_message(ev)
-    _check(ev.grad_impact, _central_differences(z, ev.gait.x, fourbar, ["impact"])["impact"])
-
-
-@pytest.mark.slow
-@pytest.mark.skipif(
-    not __import__("os").environ.get("JAXWALK_SECOND_ORDER_TESTS"),
-    reason="the spectral radius' gradient program (second-order tangents) ran out of memory while "
-    "compiling on the 23 GB development machine (> 14 GB after 22 min); set JAXWALK_SECOND_ORDER_TESTS=1",
-)
-def test_rho_and_combined_gradients_match_central_differences_of_resolved_gaits(fourbar):
-    from optimize.objectives import evaluate
-
-    base, config, par, spec, x0 = fourbar
-    z = np.zeros(4)
-    ev = evaluate(z, x0, base, spec, par, config, grad=True)
-    assert bool(ev.ok), failure_message(ev)
-    fd = _central_differences(z, ev.gait.x, fourbar, ["objective", "impact", "rho"])
-    for key, grad in (("objective", ev.grad), ("impact", ev.grad_impact), ("rho", ev.grad_rho)):
-        _check(grad, fd[key])
+@pytest.mark.parametrize("key,grad", [("impact", "grad_impact"), ("rho", "grad_rho"), ("objective", "grad")])
+def test_gradients_match_central_differences_of_resolved_gaits(gradient_check, key, grad):
+    ev, fd = gradient_check
+    _check(getattr(ev, grad), fd[key])
 
 
 @pytest.mark.slow
