@@ -201,8 +201,9 @@ def spectral_radius_tangents(map_fn, x, z, jac, dx, h):
     and IFT tangents ``dx[i] = dx*/dz_i``: ``d rho / dz_i = Re(conj(lam) w^H dJ_i v) / |lam|`` with
     (lam, v, w^H) the dominant eigenvalue and its right / left eigenvectors (``w^H v = 1``), and
     ``dJ_i v`` the central difference of the first-order product ``J v`` (a jvp of ``map_fn`` along
-    Re v and Im v) at ``(x +- h dx_i, z +- h e_i)``. Truncation error O(h^2), round-off
-    ~eps(J v) / h. A simple dominant eigenvalue (or one complex-conjugate pair) is assumed.
+    Re v and Im v) at ``(x +- h dx_i, z +- h e_i)``, one point after another. Truncation error
+    O(h^2), round-off ~eps(J v) / h. A simple dominant eigenvalue (or one complex-conjugate pair) is
+    assumed.
 
     Returns:
         (len(z),) array.
@@ -221,7 +222,9 @@ def spectral_radius_tangents(map_fn, x, z, jac, dx, h):
     eye = jnp.eye(n_z, dtype=x.dtype)
     zs = jnp.concatenate([z + h * eye, z - h * eye])
     xs = jnp.concatenate([x + h * dx, x - h * dx])
-    jvs = jax.vmap(jv)(zs, xs)  # (2 n_z, 2, n)
+    # lax.map, not vmap: the points differ in their primal, and a vmapped integrator runs both
+    # branches of every lax.cond (its Newton retries and substeps) at every step
+    jvs = jax.lax.map(lambda a: jv(*a), (zs, xs))  # (2 n_z, 2, n)
     d_jv = (jvs[:n_z] - jvs[n_z:]) / (2.0 * h)  # (n_z, 2, n)
     d_lam = (d_jv[:, 0] + 1j * d_jv[:, 1]) @ w
     return jnp.real(jnp.conj(lam_k) * d_lam) / jnp.abs(lam_k)
