@@ -75,10 +75,14 @@ def follow_gait(p: WalkerParams, config: WalkerConfig, slopes_deg, x0=None, stre
             x = g.x
         if stream:
             el = time.perf_counter() - start
+            # an unconverged solve's multipliers and COT belong to no gait: not printed as if they did
+            what = (
+                f"converged, |lambda|max {rec['spectral_radius']:.4f}, COT {rec['cot']:.5f}"
+                if rec["converged"]
+                else f"NOT converged (residual {rec['residual']:.1e})"
+            )
             print(
-                f"[{config.knee} gait {k + 1}/{len(slopes_deg)}] slope {s:+.3f} deg: "
-                f"{'converged' if rec['converged'] else 'NOT converged'}, |lambda|max "
-                f"{rec['spectral_radius']:.4f}, COT {rec['cot']:.5f} ({el:.0f} s)",
+                f"[{config.knee} gait {k + 1}/{len(slopes_deg)}] slope {s:+.3f} deg: {what} ({el:.0f} s)",
                 file=stream,
                 flush=True,
             )
