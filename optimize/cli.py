@@ -105,6 +105,7 @@ def run_from_settings(cfg: dict, stream=None) -> dict:
         best=next(h for h in res.history if np.allclose(h["z"], res.z)),
     )
     print(f"[optimize] stopped: {res.stop_reason} ({res.runtime_s:.0f} s)", file=stream, flush=True)
+    (out / "result.json").write_text(json.dumps(result, indent=1, default=_jsonable))
     report.plot_convergence(res.history, out / "convergence.png")
     if rep["verify"]:
         slopes = rep["slopes_deg"]
@@ -124,6 +125,8 @@ def run_from_settings(cfg: dict, stream=None) -> dict:
                 stream=stream,
             )
         result["verification"] = rows
+        # written before the table is formatted: minutes of verification are never lost to it
+        (out / "result.json").write_text(json.dumps(result, indent=1, default=_jsonable))
         table = report.comparison_table(rows["table_i"], rows["optimum"])
         (out / "report.md").write_text(table + "\n")
         print(table, file=stream)

@@ -126,7 +126,7 @@ def comparison_table(table_i: dict, optimum: dict) -> str:
         vals = []
         for r in (table_i, optimum):
             v = (r.get(sub) or {}).get(key) if sub else r.get(key)
-            vals.append(_fmt(None if v is None else v * scale, fmt))
+            vals.append(_fmt(None if v is None else (v if scale == 1.0 else v * scale), fmt))
         return f"| {name} | {vals[0]} | {vals[1]} |"
 
     lines = ["| quantity | Table I | optimum |", "| --- | --- | --- |"]

@@ -291,10 +291,40 @@ def _check(grad, fd, rtol):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("key,grad", [("impact", "grad_impact"), ("rho", "grad_rho"), ("objective", "grad")])
-def test_gradients_match_central_differences_of_resolved_gaits(gradient_check, key, grad):
+@pytest.mark.parametrize(
+    "key,grad,rtol", [("impact", "grad_impact", GRAD_RTOL), ("rho", "grad_rho", RHO_RTOL)]
+)
+def test_gradients_match_central_differences_of_resolved_gaits(gradient_check, key, grad, rtol):
     ev, fd = gradient_check
-    _check(getattr(ev, grad), fd[key])
+    _check(getattr(ev, grad), fd[key], rtol)
+
+
+@pytest.mark.slow
+def test_combined_gradient_is_the_chain_rule_of_its_checked_parts(gradient_check, fourbar):
+    """The combined objective is a scalar function of (impact, rho), so its gradient is the chain
+    rule of the two parts checked above (the penalty is off: Table I's rho 0.557 < rho_max 0.9);
+    central differences of it would inherit rho's noise at the impact's step."""
+    ev, _ = gradient_check
+    spec = fourbar[3]
+    assert float(ev.rho) < float(spec.rho_max) and float(ev.penalty) == 0.0
+    want = float(spec.w_impact) * np.asarray(ev.grad_impact) + float(spec.w_efficiency) * np.asarray(
+        ev.grad_rho
+    )
+    np.testing.assert_allclose(np.asarray(ev.grad), want, rtol=1e-12, atol=1e-15)
+
+
+def test_comparison_table_formats_integer_and_missing_values():
+    """Regression: the full run's verification died formatting the (integer) steps walked."""
+    from optimize.report import comparison_table
+
+    rows = [
+        dict(b1=0.0183, impact=9.8153, rho=0.5567, walk=dict(steps=100), loss_of_stability=None),
+        dict(b1=0.0090, impact=float("nan"), rho=0.5666, walk=dict(steps=7)),
+    ]
+    table = comparison_table(*rows)
+    assert "| steps walked (plain adaptive walk) | 100 | 7 |" in table
+    assert "| b1 [mm] | 18.300 | 9.000 |" in table
+    assert "| impact objective: smooth peak F_n [W] | 9.8153 | - |" in table
 
 
 @pytest.mark.slow
