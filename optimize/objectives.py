@@ -28,8 +28,8 @@ x*(p(z)) of :func:`jaxwalk.periodic.periodic_gait` (a fixed point of the touchdo
   penalty: :mod:`optimize.params` maps every z into assembling linkages.
 
 **Gradients** (:func:`evaluate` with ``grad=True``): one forward-mode pass with 4 tangents, never a
-reverse pass through a rollout. With J at x* (Newton's last Jacobian, which
-:func:`jaxwalk.periodic.periodic_gait` returns with the multipliers) and ``P_p = dP/dp dp/dz`` (4
+reverse pass through a rollout. With J at x* (recomputed there by
+:func:`jaxwalk.periodic.periodic_gait` with ``differentiable_multipliers=True``) and ``P_p = dP/dp dp/dz`` (4
 tangents through one step map), ``dx*/dz = (I - J)^-1 P_p`` (the IFT); the impact's tangent is one
 4-tangent jvp of the 50 ms rollout along (dx*, dp). The spectral radius' tangent is
 ``d|lambda| = Re(conj(lambda) w^H dJ v) / |lambda|`` (v, w^H: right / left eigenvectors with w^H v = 1),
@@ -38,7 +38,8 @@ central difference of the first-order product ``J v`` (2 tangents, Re v and Im v
 ``(x* +- h dx*_i, p(z +- h e_i))``, so the program needs first derivatives of the map only: the
 exact route (a jvp of the jvp, 8 second-order tangent pairs) ran out of memory while compiling
 (> 14 GB on the 23 GB machine), and autodiff of the multipliers would differentiate all 10 columns
-of J. ``h = ObjectiveSpec.rho_step``; see RHO_STEP for its measured truncation and round-off.
+of J. ``h = ObjectiveSpec.rho_step``: its noise floor and the steps compared are in the README (optimize,
+Measured) and in tests/test_optimize.py.
 
 The plain objectives (:func:`impact_objective`, :func:`efficiency_objective`,
 :func:`combined_objective`) are pure, traceable functions of (z, x0, base) for readers and for
@@ -63,7 +64,9 @@ from jaxwalk.simulate import make_state, prepare, simulate_steps
 from optimize.params import N_DESIGN, Parametrization
 
 IMPACT_STEPS = 500  # fixed steps after the touchdown section in the impact window (50 ms at dt = 1e-4)
-RHO_STEP = 1e-4  # [z units] central-difference step of J v in the spectral radius' gradient (measured below)
+RHO_STEP = (
+    1e-4  # [z units] central-difference step of J v in rho's gradient (1e-3 agrees to 7e-4; 1e-6 is 3 % off)
+)
 
 
 @jax.tree_util.register_dataclass
@@ -171,8 +174,8 @@ def efficiency_objective(z, x0, base: WalkerParams, par: Parametrization, config
     """Objective (b): spectral radius of the periodic gait of design ``z`` at ``base.slope``.
 
     ``jax.jvp`` of it differentiates the multipliers (``differentiable_multipliers``: second
-    derivatives of the map, all 10 columns); :func:`evaluate` computes the same derivative from 8
-    first-order tangents instead (central differences of J v).
+    derivatives of the map, all 10 columns); :func:`evaluate` computes the same derivative from 16
+    first-order tangents instead (central differences of J v at 8 points).
     """
     return periodic_gait(x0, par.params(z, base), config, differentiable_multipliers=True).spectral_radius
 
