@@ -240,7 +240,7 @@ def _atomic(path: Path) -> Iterator[Path]:
 
 
 def _enable_compilation_cache() -> None:
-    """Use JAX's persistent compilation cache (four-bar programs take 1-25 min to compile) unless one is set.
+    """Use JAX's persistent compilation cache (four-bar programs take 1-10 min to compile) unless one is set.
 
     Off switch: JAXWALK_NO_CACHE=1. Location: JAX_COMPILATION_CACHE_DIR, else ~/.cache/jaxwalk/jax.
     Set when a command runs (walk, gait, sweep, reproduce, optimize), not on import.

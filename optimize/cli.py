@@ -105,7 +105,7 @@ def run_from_settings(cfg: dict, stream=None) -> dict:
         best=next(h for h in res.history if np.allclose(h["z"], res.z)),
     )
     print(f"[optimize] stopped: {res.stop_reason} ({res.runtime_s:.0f} s)", file=stream, flush=True)
-    (out / "result.json").write_text(json.dumps(result, indent=1, default=_jsonable))
+    _write_result(out, result)
     report.plot_convergence(res.history, out / "convergence.png")
     if rep["verify"]:
         slopes = rep["slopes_deg"]
@@ -126,13 +126,17 @@ def run_from_settings(cfg: dict, stream=None) -> dict:
             )
         result["verification"] = rows
         # written before the table is formatted: minutes of verification are never lost to it
-        (out / "result.json").write_text(json.dumps(result, indent=1, default=_jsonable))
+        _write_result(out, result)
         table = report.comparison_table(rows["table_i"], rows["optimum"])
         (out / "report.md").write_text(table + "\n")
         print(table, file=stream)
     result["total_s"] = time.perf_counter() - t0
-    (out / "result.json").write_text(json.dumps(result, indent=1, default=_jsonable))
+    _write_result(out, result)
     return result
+
+
+def _write_result(out: Path, result: dict) -> None:
+    (out / "result.json").write_text(json.dumps(result, indent=1, default=_jsonable))
 
 
 def _jsonable(v):
@@ -170,7 +174,7 @@ def _main(args) -> int:
     from jaxwalk.cli import _enable_compilation_cache
     from optimize.objectives import DesignFailure
 
-    # the four-bar value-and-gradient program takes ~25 min to compile on a 2-core CPU: keep it
+    # the four-bar value-and-gradient program takes ~10 min to compile on a 2-core CPU: keep it
     _enable_compilation_cache()
 
     try:

@@ -122,11 +122,11 @@ def _fmt(v, fmt):
 def comparison_table(table_i: dict, optimum: dict) -> str:
     """Markdown table: Table I knee against the optimum (rows of :func:`verify`)."""
 
-    def row(name, key, fmt, scale=1.0, sub=None):
+    def row(name, key, fmt, scale=None, sub=None):
         vals = []
         for r in (table_i, optimum):
             v = (r.get(sub) or {}).get(key) if sub else r.get(key)
-            vals.append(_fmt(None if v is None else (v if scale == 1.0 else v * scale), fmt))
+            vals.append(_fmt(v if v is None or scale is None else v * scale, fmt))
         return f"| {name} | {vals[0]} | {vals[1]} |"
 
     lines = ["| quantity | Table I | optimum |", "| --- | --- | --- |"]

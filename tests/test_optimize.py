@@ -4,7 +4,7 @@ Fast tests check the pieces without a walker (the smooth peak's closed form, the
 loop and its failure handling on a stand-in evaluation, the CLI's settings) and the spectral radius'
 first-order gradient formula on a smooth 3-D map. The four-bar tests are ``slow``: the gradient of
 each objective against central differences of re-solved periodic gaits, and a short optimisation run
-(compiling the four-bar value-and-gradient program alone takes ~25 min on the 2-core CPU; README,
+(compiling the four-bar value-and-gradient program alone takes ~10 min on the 2-core CPU; README,
 optimize section).
 """
 
@@ -269,17 +269,15 @@ def gradient_check(fourbar):
     ev = evaluate(z, x0, base, spec, par, config, grad=True)
     assert bool(ev.ok), failure_message(ev)
     fd = {}
-    for step, keys in ((FD_STEP, ("impact",)), (RHO_FD_STEP, ("rho",))):
-        for k in keys:
-            fd[k] = []
+    for step, key in ((FD_STEP, "impact"), (RHO_FD_STEP, "rho")):
+        fd[key] = []
         for e in np.eye(4):
             plus, minus = (
                 evaluate(z + s * step * e, ev.gait.x, base, spec, par, config, grad=False) for s in (1, -1)
             )
             assert bool(plus.ok) and bool(minus.ok)
             assert max(float(plus.gait.residual), float(minus.gait.residual)) <= 1e-11
-            for k in keys:
-                fd[k].append((float(getattr(plus, k)) - float(getattr(minus, k))) / (2 * step))
+            fd[key].append((float(getattr(plus, key)) - float(getattr(minus, key))) / (2 * step))
     return ev, fd
 
 
