@@ -62,12 +62,21 @@ def section_height(p: WalkerParams):
 def _hermite(q, v, a, d, pd, h):
     """Dense output on one sample interval [0, h] from its two end samples (leading axis 2).
 
-    Positions: the quintic Hermite interpolant of (q, v, a) at both ends; velocities: its derivative;
-    dissipated energy: the cubic Hermite of (d, pd). Matching values *and* derivatives at the samples,
-    consecutive intervals join with continuous first derivatives, so the map is C1 in the state and
-    the parameters when the touchdown moves from one interval to the next (a Radau step of the
-    touchdown's length is not: its derivative in the length differs from the vector field by the
-    step's O(h^3) error, and the map had kinks that broke central differences at the 1e-4 level).
+    Positions: the quintic Hermite interpolant of (q, v, a) at both ends; velocities: the cubic
+    Hermite interpolant of (v, a); dissipated energy: the cubic Hermite of (d, pd). Matching values
+    *and* derivatives at the samples, consecutive intervals join with continuous first derivatives, so
+    the map is C1 in the state and the parameters when the touchdown moves from one interval to the
+    next (a Radau step of the touchdown's length is not: its derivative in the length differs from the
+    vector field by the step's O(h^3) error, and the map had kinks that broke central differences at
+    the 1e-4 level).
+
+    *Why not the quintic's derivative for the velocities*: it contains (q[1] - q[0]) / h, which
+    multiplies the round-off of the position samples by 1 / h = 1e4. The sampled position tangents
+    carry ~1.5e-11 of round-off after the 7200 steps of a four-bar step (3e-13 of their size), so the
+    step map's Jacobian J had ~3e-7 of noise in its velocity rows, and the spectral radius jumped by
+    ~5e-8 when x moved by 1e-14 (measured; the map itself stayed smooth to 2e-13). The cubic of (v, a)
+    divides by nothing: the same accuracy order as the Radau steps (O(h^4) locally against their
+    O(h^3)).
     Returns ``tau -> (q, v, dissipated)``.
     """
 
@@ -85,17 +94,18 @@ def _hermite(q, v, a, d, pd, h):
         )
         return w[0] * q[0] + w[1] * v[0] + w[2] * a[0] + w[3] * q[1] + w[4] * v[1] + w[5] * a[1]
 
-    def dense(tau):
-        qt, vt = jax.jvp(pos, (tau,), (jnp.ones_like(tau),))
+    def cubic(tau, y, dy):
         s = tau / h
         s2, s3 = s * s, s * s * s
-        dissipated = (
-            (1 - 3 * s2 + 2 * s3) * d[0]
-            + h * (s - 2 * s2 + s3) * pd[0]
-            + (3 * s2 - 2 * s3) * d[1]
-            + h * (s3 - s2) * pd[1]
+        return (
+            (1 - 3 * s2 + 2 * s3) * y[0]
+            + h * (s - 2 * s2 + s3) * dy[0]
+            + (3 * s2 - 2 * s3) * y[1]
+            + h * (s3 - s2) * dy[1]
         )
-        return qt, vt, dissipated
+
+    def dense(tau):
+        return pos(tau), cubic(tau, v, a), cubic(tau, d, pd)
 
     return dense
 

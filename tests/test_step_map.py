@@ -9,24 +9,60 @@ from jaxwalk.step_map import _hermite
 H = 1e-4
 
 
-def test_hermite_reproduces_quintics_and_cubics_exactly():
-    # a quintic position (and its derivatives) and a cubic dissipated energy are interpolated exactly
-    c = jnp.array([0.3, -1.2, 4.0, 2e3, -5e6, 7e9])
-    pos = lambda t: sum(ci * t**i for i, ci in enumerate(c))  # noqa: E731
+def _dense_from(pos, e, t0):
     vel = jax.grad(pos)
     acc = jax.grad(vel)
-    e = lambda t: 1.0 + 2.0 * t - 3e3 * t**2 + 4e7 * t**3  # noqa: E731
-    t0 = 0.37
     ends = jnp.array([t0, t0 + H])
     col = lambda f: jnp.stack([f(t)[None] for t in ends])  # noqa: E731
-    dense = _hermite(
+    return _hermite(
         col(pos), col(vel), col(acc), jnp.stack([e(t) for t in ends]), jax.vmap(jax.grad(e))(ends), H
     )
-    for tau in (0.0, 0.3 * H, 0.77 * H, H):
-        q, v, d = dense(jnp.asarray(tau))
-        np.testing.assert_allclose(q[0], pos(t0 + tau), rtol=1e-12)
-        np.testing.assert_allclose(v[0], vel(t0 + tau), rtol=1e-10)
-        np.testing.assert_allclose(d, e(t0 + tau), rtol=1e-12)
-    # the end derivatives are the samples': consecutive intervals join with C1 positions and velocities
-    a0 = jax.jvp(lambda s: dense(s)[1], (jnp.asarray(0.0),), (jnp.asarray(1.0),))[1]
-    np.testing.assert_allclose(a0[0], acc(t0), rtol=1e-9)
+
+
+def test_hermite_reproduces_quintic_positions_and_cubic_velocities_exactly():
+    # positions: the quintic Hermite of (q, v, a); velocities and dissipated energy: cubic Hermites
+    e = lambda t: 1.0 + 2.0 * t - 3e3 * t**2 + 4e7 * t**3  # noqa: E731
+    quintic = jnp.array([0.3, -1.2, 4.0, 2e3, -5e6, 7e9])
+    quartic = quintic[:5]
+    for c in (quintic, quartic):
+        pos = lambda t, c=c: sum(ci * t**i for i, ci in enumerate(c))  # noqa: E731
+        vel = jax.grad(pos)
+        for t0 in (0.0, 0.37):
+            dense = _dense_from(pos, e, t0)
+            for tau in (0.0, 0.3 * H, 0.5 * H, 0.77 * H, H):
+                q, v, d = dense(jnp.asarray(tau))
+                np.testing.assert_allclose(q[0], pos(t0 + tau), rtol=1e-12)
+                np.testing.assert_allclose(d, e(t0 + tau), rtol=1e-12)
+                err = abs(float(v[0] - vel(t0 + tau)))
+                if c.shape[0] == 5:  # a cubic velocity is reproduced (to round-off)
+                    assert err <= 1e-10 * abs(float(vel(t0 + tau)))
+                elif t0 == 0.0:  # else the cubic Hermite's bound h^4 / 384 max|v|, v = 120 c5
+                    assert err <= H**4 / 384 * 120 * float(c[5]) * 1.001
+                    assert tau in (0.0, H) or err >= 0.3 * H**4 / 384 * 120 * float(c[5])  # it is cubic
+
+
+def test_hermite_end_derivatives_are_the_samples():
+    # consecutive intervals join with C1 positions and velocities: at both ends dq/dtau = v, dv/dtau = a
+    pos = lambda t: 0.3 - 1.2 * t + 4.0 * t**2 + 2e3 * t**3 - 5e6 * t**4 + 7e9 * t**5  # noqa: E731
+    vel, t0 = jax.grad(pos), 0.37
+    acc = jax.grad(vel)
+    dense = _dense_from(pos, lambda t: t, t0)
+    for tau, t in ((0.0, t0), (H, t0 + H)):
+        _, (dq, dv, _) = jax.jvp(dense, (jnp.asarray(tau),), (jnp.asarray(1.0),))
+        np.testing.assert_allclose(dq[0], vel(t), rtol=1e-9)
+        np.testing.assert_allclose(dv[0], acc(t), rtol=1e-9)
+
+
+def test_hermite_velocities_do_not_amplify_position_round_off():
+    """Regression: velocities from the quintic's derivative contained (q[1] - q[0]) / h, so an error
+    of 1e-12 in a position sample moved them by ~2e-8 (1.9e-12 / h at tau = h / 2): that is how the
+    step map's Jacobian picked up ~3e-7 of noise from its sampled tangents."""
+    q = jnp.array([[0.2], [0.2 + 5e-5]])
+    v = jnp.array([[0.5], [0.5]])
+    a = jnp.zeros((2, 1))
+    z = jnp.zeros(2)
+    tau = jnp.asarray(0.5 * H)
+    base = _hermite(q, v, a, z, z, H)(tau)
+    bumped = _hermite(q.at[1, 0].add(1e-12), v, a, z, z, H)(tau)
+    assert abs(float(bumped[0][0] - base[0][0])) <= 1e-12  # positions move by at most the error
+    assert abs(float(bumped[1][0] - base[1][0])) <= 1e-15  # velocities do not depend on the positions
