@@ -103,7 +103,11 @@ def main(argv=None) -> int:
     config = WalkerConfig(knee="fourbar")
     par = make_parametrization(base)
     rho_gradient = not args.impact_only
-    spec = ObjectiveSpec.make(w_efficiency=0.0, w_stability=0.0) if args.impact_only else ObjectiveSpec.make()
+    spec = (
+        ObjectiveSpec.make(w_efficiency=0.0, w_stability=0.0, w_clearance=0.0)
+        if args.impact_only
+        else ObjectiveSpec.make()
+    )
     x_guess = gait_guess(base, config)
     ev0 = evaluate(np.zeros(4), x_guess, base, spec, par, config, grad=False)
     if failure_message(ev0):

@@ -45,6 +45,10 @@ N_SAMPLES = 9000  # samples searched: 0.9 s at dt = 1e-4 (default steps take 0.7
 T_MIN = 0.3  # [s] the swing foot leaves the ground and flexes first: ignore earlier crossings
 EVENT_NEWTON = 8  # Newton iterations on the time within the sample interval locating the touchdown
 SECTION_WIDTHS = 20.0  # section height in ground-smoothing widths (the force scales as exp(-1.5 y / w))
+#: [m] temperature of the swing-foot clearance's soft minimum (:func:`swing_clearance`)
+CLEARANCE_TEMPERATURE = 1e-6
+#: the clearance window: the swing foot within this fraction of the step length of the stance foot
+CLEARANCE_WINDOW = 0.25
 _SWAP = jnp.array([0, 1, 4, 5, 2, 3])
 
 
@@ -130,6 +134,30 @@ def reduce(q, qd):
     return jnp.concatenate([q[2:], qd])
 
 
+def swing_clearance(lp, before):
+    """Smooth minimum [m] of the swing foot's lowest point while it passes the stance foot.
+
+    The soft minimum ``-T log sum exp(-y_k / T)`` (T = ``CLEARANCE_TEMPERATURE``, 1 um) of the swing
+    foot's height (leg 2) over the samples ``before`` the touchdown at which its lowest point lies
+    within ``CLEARANCE_WINDOW`` (a quarter) of the step length of the stance foot's (leg 1), the step
+    length being the feet's distance on the section (sample 0): the window of
+    :func:`jaxwalk.gait.step_descriptors`' ``clearance``, which excludes lift-off and touchdown. The
+    minimum lies mid-window, so samples entering or leaving it change the sum by exp(-(mm / um)) only,
+    and the value is a smooth function of the state and the parameters (the sampled minimum is not:
+    it moves from sample to sample). It lies a few T below the sampled minimum. The four-bar
+    walker's foot may pass below ground level there (negative clearance) while its flexed knee keeps
+    its contact off.
+
+    Args:
+        lp: lowest points of both feet at every sample, (n, 2, 2) (leg, (x, y)).
+        before: (n,) bool, the samples before the touchdown.
+    """
+    gap = jnp.abs(lp[:, 1, 0] - lp[:, 0, 0])
+    near = before & (gap <= CLEARANCE_WINDOW * gap[0])
+    y = jnp.where(near, -lp[:, 1, 1] / CLEARANCE_TEMPERATURE, -jnp.inf)
+    return -CLEARANCE_TEMPERATURE * jax.nn.logsumexp(y)
+
+
 def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAMPLES) -> dict:
     """One step on the touchdown section: ``x`` -> the next touchdown, legs relabelled.
 
@@ -142,7 +170,8 @@ def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAM
     Returns:
         dict: ``x_next`` (10,) = P(x); ``period`` [s]; ``dissipated`` [J] energy dissipated during the
         step; ``advance`` [m] hip displacement along the slope; ``found`` (a touchdown happened in the
-        horizon); ``status`` (integrator status bits, :mod:`jaxwalk.simulate`). If no touchdown is
+        horizon); ``status`` (integrator status bits, :mod:`jaxwalk.simulate`); ``clearance`` [m]
+        the swing foot's smooth minimum height mid-swing (:func:`swing_clearance`). If no touchdown is
         found, ``x_next`` is NaN (callers flag it; :func:`jaxwalk.limit_cycle.find_fixed_point` then
         reports non-convergence).
 
@@ -156,7 +185,8 @@ def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAM
     q, qd = full_state(x, p, knee)
     traj = simulate_states(p, make_state(q, qd), config, n_samples, SAVE_EVERY)
     y_sec = section_height(p)
-    y = jax.vmap(lambda qq: lowest_points(qq, p, knee)[1, 1])(traj.q) - y_sec
+    lp = jax.vmap(lambda qq: lowest_points(qq, p, knee))(traj.q)  # (n + 1, 2, 2)
+    y = lp[:, 1, 1] - y_sec
     # a touchdown needs the swing foot's contact switched on (its knee extended below scuff_angle):
     # the four-bar walker's swing foot dips below ground level mid-swing while its knee is flexed
     armed = traj.q[1:, 5] < p.scuff_angle
@@ -193,6 +223,7 @@ def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAM
         advance=q1[0] - q[0],
         found=found,
         status=traj.status[-1],
+        clearance=swing_clearance(lp, jnp.arange(lp.shape[0]) <= k),
     )
 
 

@@ -77,6 +77,7 @@ def record(it: int, z, ev: Evaluation, elapsed: float, lr: float) -> dict:
         impact_max=float(ev.impact_max),
         rho=float(ev.rho),
         penalty=float(ev.penalty),
+        clearance=float(ev.clearance),
         grad=np.asarray(ev.grad).tolist(),
         grad_norm=float(np.linalg.norm(np.asarray(ev.grad))),
         z=np.asarray(z).tolist(),
@@ -98,7 +99,8 @@ def _progress(rec: dict, n: int, stream):
     bar = "#" * done + "." * (bar_len - done)
     print(
         f"[{bar}] {rec['iter'] + 1}/{n} J {rec['objective']:.5f} impact {rec['impact']:.4f} W "
-        f"rho {rec['rho']:.4f} |g| {rec['grad_norm']:.2e} b1..b4 {mm} mm ({rec['elapsed_s']:.0f} s)",
+        f"rho {rec['rho']:.4f} clearance {rec['clearance'] * 1e3:.4f} mm |g| {rec['grad_norm']:.2e} "
+        f"b1..b4 {mm} mm ({rec['elapsed_s']:.0f} s)",
         file=stream,
         flush=True,
     )

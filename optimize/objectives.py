@@ -23,15 +23,22 @@ x*(p(z)) of :func:`jaxwalk.periodic.periodic_gait` (a fixed point of the touchdo
   stable further towards flat ground. (Locating the slope where rho = 1 and differentiating it
   implicitly would need a continuation in slope inside every evaluation: several periodic gaits per
   iteration instead of one.)
-- **combined** (c): ``w_impact * impact + w_efficiency * rho + w_stability * relu(rho - rho_max)^2``;
-  the penalty keeps the optimiser away from the stability boundary. Geometric feasibility needs no
-  penalty: :mod:`optimize.params` maps every z into assembling linkages.
+- **combined** (c): ``w_impact * impact + w_efficiency * rho + w_stability * relu(rho - rho_max)^2
+  + w_clearance * relu(clearance_min - clearance)^2`` (clearance in mm); the first penalty keeps the
+  optimiser away from the stability boundary, the second keeps the swing foot off the ground: the
+  swing-foot clearance is the smooth minimum height of the swing foot while it passes the stance
+  foot (:func:`jaxwalk.step_map.swing_clearance`, on the step from x*). *Why*: without it the first
+  full run traded clearance for impact (41 um -> 3 um, with iterates at -26 um: the foot passing
+  below ground with its contact gated off) and its optimum lost the periodic gait at a steeper slope
+  than Table I; the spectral radius did not see it coming. Geometric feasibility needs no penalty:
+  :mod:`optimize.params` maps every z into assembling linkages.
 
 **Gradients** (:func:`evaluate` with ``grad=True``): one forward-mode pass with 4 tangents, never a
 reverse pass through a rollout. With J at x* (recomputed there by
 :func:`jaxwalk.periodic.periodic_gait` with ``differentiable_multipliers=True``) and ``P_p = dP/dp dp/dz`` (4
 tangents through one step map), ``dx*/dz = (I - J)^-1 P_p`` (the IFT); the impact's tangent is one
-4-tangent jvp of the 50 ms rollout along (dx*, dp). The spectral radius' tangent is
+4-tangent jvp of the 50 ms rollout along (dx*, dp), the clearance's one 4-tangent jvp of the step
+from x* along (dx*, dp). The spectral radius' tangent is
 ``d|lambda| = Re(conj(lambda) w^H dJ v) / |lambda|`` (v, w^H: right / left eigenvectors with w^H v = 1),
 where ``dJ v`` along a design direction is a second directional derivative of P. It is taken as a
 central difference of the first-order product ``J v`` (2 tangents, Re v and Im v) at the 8 points
@@ -82,6 +89,10 @@ class ObjectiveSpec:
         temperature: log-sum-exp temperature as a fraction of the weight [-].
         rho_step: central-difference step [z units] of ``J v`` in the spectral radius' gradient
             (:func:`_rho_tangents`).
+        w_clearance: weight of the penalty ``relu(clearance_min - clearance)^2``, clearance in mm
+            [1 / mm^2]; 0 switches it off.
+        clearance_min: swing-foot clearance below which that penalty acts [m] (default 0.04 mm:
+            Table I's at -1 deg is 0.041 mm sampled).
     """
 
     w_impact: jax.Array = 1.0
@@ -90,6 +101,8 @@ class ObjectiveSpec:
     rho_max: jax.Array = 0.9
     temperature: jax.Array = 0.05
     rho_step: jax.Array = RHO_STEP
+    w_clearance: jax.Array = 1000.0
+    clearance_min: jax.Array = 4e-5
 
     @classmethod
     def make(cls, **kw) -> ObjectiveSpec:
@@ -106,11 +119,13 @@ class Evaluation:
     Attributes:
         objective: combined objective [-]; impact: smooth peak (log-sum-exp) [body weights];
         impact_max: largest sampled normal force in the window [body weights]; rho: spectral radius [-];
-        penalty: the stability penalty term [-].
+        penalty: the penalty terms (stability + clearance) [-]; clearance: the swing foot's smooth
+        minimum height mid-swing [m] (:func:`jaxwalk.step_map.swing_clearance`).
         gait: the :class:`jaxwalk.periodic.PeriodicGait` (its ``x`` warm-starts the next evaluation).
         links: b1..b4 [m] (4,); theta_bt [rad].
         ok: the gait converged and every value is finite.
-        grad: d objective / dz (4,) (NaN when not requested); grad_impact, grad_rho: the parts (4,).
+        grad: d objective / dz (4,) (NaN when not requested); grad_impact, grad_rho,
+        grad_clearance: the parts (4,) (grad_clearance in m per unit z).
         dx_dz: d x* / dz (4, 10) (NaN when not requested): predicts the next design's gait.
     """
 
@@ -119,6 +134,7 @@ class Evaluation:
     impact_max: jax.Array
     rho: jax.Array
     penalty: jax.Array
+    clearance: jax.Array
     gait: PeriodicGait
     links: jax.Array
     theta_bt: jax.Array
@@ -126,6 +142,7 @@ class Evaluation:
     grad: jax.Array
     grad_impact: jax.Array
     grad_rho: jax.Array
+    grad_clearance: jax.Array
     dx_dz: jax.Array
 
 
@@ -150,9 +167,15 @@ def impact_of_gait(x, p: WalkerParams, config: WalkerConfig, spec: ObjectiveSpec
     return soft_peak(f, spec.temperature), jnp.max(f)
 
 
-def combine(impact, rho, spec: ObjectiveSpec):
-    """(objective, penalty) of the combined objective (c)."""
-    penalty = spec.w_stability * jax.nn.relu(rho - spec.rho_max) ** 2
+def clearance_of_gait(x, p: WalkerParams, config: WalkerConfig):
+    """Swing-foot clearance [m] on the step from x (:func:`jaxwalk.step_map.swing_clearance`)."""
+    return sm.step_record(x, p, config)["clearance"]
+
+
+def combine(impact, rho, clearance, spec: ObjectiveSpec):
+    """(objective, penalty) of the combined objective (c); clearance in m."""
+    deficit_mm = jax.nn.relu(spec.clearance_min - clearance) * 1e3
+    penalty = spec.w_stability * jax.nn.relu(rho - spec.rho_max) ** 2 + spec.w_clearance * deficit_mm**2
     return spec.w_impact * impact + spec.w_efficiency * rho + penalty, penalty
 
 
@@ -185,7 +208,8 @@ def combined_objective(z, x0, base: WalkerParams, par: Parametrization, config: 
     spec = ObjectiveSpec.make() if spec is None else spec
     p = par.params(z, base)
     gait = periodic_gait(x0, p, config, differentiable_multipliers=True)
-    return combine(impact_of_gait(gait.x, p, config, spec)[0], gait.spectral_radius, spec)[0]
+    imp = impact_of_gait(gait.x, p, config, spec)[0]
+    return combine(imp, gait.spectral_radius, clearance_of_gait(gait.x, p, config), spec)[0]
 
 
 # --- value and gradient in one pass ------------------------------------------------------------
@@ -266,25 +290,33 @@ def _evaluate(
             lambda dxi, dpi: jax.jvp(lambda xx, pp: impact_of_gait(xx, pp, config, spec), (x, p), (dxi, dpi)),
             out_axes=((None, None), 0),
         )(dx, dps)
+        clear, d_clear = jax.vmap(
+            lambda dxi, dpi: jax.jvp(lambda xx, pp: clearance_of_gait(xx, pp, config), (x, p), (dxi, dpi)),
+            out_axes=(None, 0),
+        )(dx, dps)
         d_rho = (
             _rho_tangents(gait, z, base, par, dx, config, spec.rho_step) if rho_grad else jnp.zeros(N_DESIGN)
         )
-        # the combined objective is a scalar function of (impact, rho): chain rule by one more jvp
-        d_obj = jax.vmap(lambda a, b: jax.jvp(lambda i, r: combine(i, r, spec)[0], (imp, rho), (a, b))[1])(
-            d_imp, d_rho
-        )
+        # the combined objective is a scalar function of (impact, rho, clearance): chain rule by a jvp
+        d_obj = jax.vmap(
+            lambda a, b, c: jax.jvp(
+                lambda i, r, cl: combine(i, r, cl, spec)[0], (imp, rho, clear), (a, b, c)
+            )[1]
+        )(d_imp, d_rho, d_clear)
     else:
         imp, imp_max = impact_of_gait(x, p, config, spec)
-        d_imp = d_rho = d_obj = jnp.full(N_DESIGN, jnp.nan)
+        clear = clearance_of_gait(x, p, config)
+        d_imp = d_rho = d_clear = d_obj = jnp.full(N_DESIGN, jnp.nan)
         dx = jnp.full((N_DESIGN, x.shape[0]), jnp.nan)
-    obj, penalty = combine(imp, rho, spec)
-    ok = gait.converged & jnp.isfinite(obj) & jnp.isfinite(rho)
+    obj, penalty = combine(imp, rho, clear, spec)
+    ok = gait.converged & jnp.isfinite(obj) & jnp.isfinite(rho) & jnp.isfinite(clear)
     return Evaluation(
         objective=obj,
         impact=imp,
         impact_max=imp_max,
         rho=rho,
         penalty=penalty,
+        clearance=clear,
         gait=gait,
         links=par.links(z),
         theta_bt=p.theta_bt,
@@ -292,6 +324,7 @@ def _evaluate(
         grad=d_obj,
         grad_impact=d_imp,
         grad_rho=d_rho,
+        grad_clearance=d_clear,
         dx_dz=dx,
     )
 
@@ -363,4 +396,7 @@ def failure_message(ev: Evaluation) -> str | None:
         return "the walker fell (no touchdown within the step map's horizon): no periodic gait"
     if not bool(g.converged):
         return f"Newton did not converge to a periodic gait (residual {float(g.residual):.2e} > 1e-11)"
-    return f"non-finite objective (impact {float(ev.impact)}, spectral radius {float(ev.rho)})"
+    return (
+        f"non-finite objective (impact {float(ev.impact)}, spectral radius {float(ev.rho)}, "
+        f"clearance {float(ev.clearance)})"
+    )

@@ -101,6 +101,7 @@ def verify(
         impact=float(ev.impact),
         impact_max=float(ev.impact_max),
         objective=float(ev.objective),
+        clearance_soft=float(ev.clearance),
         x=np.asarray(gait.x).tolist(),
     )
     out["walk"] = walk(gait.x, p, config, n_steps)
@@ -141,7 +142,14 @@ def comparison_table(table_i: dict, optimum: dict) -> str:
         row("COT at the design slope", "cot", ".5f"),
         row("speed [m/s]", "speed", ".4f"),
         row("period [s]", "period", ".4f"),
-        row("foot clearance [mm]", "clearance", ".2f", 1e3, sub="descriptors"),
+        row(
+            "foot clearance, sampled minimum (two walked steps) [mm]",
+            "clearance",
+            ".4f",
+            1e3,
+            sub="descriptors",
+        ),
+        row("foot clearance, smooth minimum (objective) [mm]", "clearance_soft", ".4f", 1e3),
         row("steps walked (plain adaptive walk)", "steps", "d", sub="walk"),
     ]
     if "loss_of_stability" in table_i or "loss_of_stability" in optimum:

@@ -122,14 +122,24 @@ def test_spectral_radius_tangents_match_central_differences_on_a_smooth_map(c3):
     np.testing.assert_allclose(got, fd, rtol=0, atol=1e-7 * np.linalg.norm(fd))
 
 
-def test_combine_penalty_acts_above_rho_max_only():
-    spec = ObjectiveSpec.make(w_impact=2.0, w_efficiency=3.0, w_stability=10.0, rho_max=0.9)
-    obj, pen = combine(jnp.asarray(1.5), jnp.asarray(0.5), spec)
+def test_combine_penalties_act_above_rho_max_and_below_clearance_min_only():
+    spec = ObjectiveSpec.make(
+        w_impact=2.0, w_efficiency=3.0, w_stability=10.0, rho_max=0.9, w_clearance=1000.0, clearance_min=4e-5
+    )
+    ok_clear = jnp.asarray(5e-5)
+    obj, pen = combine(jnp.asarray(1.5), jnp.asarray(0.5), ok_clear, spec)
     assert float(pen) == 0.0 and float(obj) == pytest.approx(2.0 * 1.5 + 3.0 * 0.5)
-    obj, pen = combine(jnp.asarray(1.5), jnp.asarray(1.0), spec)
+    obj, pen = combine(jnp.asarray(1.5), jnp.asarray(1.0), ok_clear, spec)
     assert float(pen) == pytest.approx(10.0 * 0.1**2)
-    g = jax.grad(lambda r: combine(jnp.asarray(1.0), r, spec)[0])(jnp.asarray(0.95))
+    g = jax.grad(lambda r: combine(jnp.asarray(1.0), r, ok_clear, spec)[0])(jnp.asarray(0.95))
     assert float(g) == pytest.approx(3.0 + 2 * 10.0 * 0.05)
+    # clearance 0.01 mm below the floor: 1000 / mm^2 * (0.01 mm)^2, slope -2 * 1000 * 0.01 per mm
+    obj, pen = combine(jnp.asarray(1.5), jnp.asarray(0.5), jnp.asarray(3e-5), spec)
+    assert float(pen) == pytest.approx(0.1) and float(obj) == pytest.approx(4.5 + 0.1)
+    g = jax.grad(lambda c: combine(jnp.asarray(1.0), jnp.asarray(0.5), c, spec)[0])(jnp.asarray(3e-5))
+    assert float(g) == pytest.approx(-2 * 1000.0 * 0.01 * 1e3)
+    off = ObjectiveSpec.make(w_clearance=0.0)
+    assert float(combine(jnp.asarray(1.0), jnp.asarray(0.5), jnp.asarray(-1e-3), off)[1]) == 0.0
 
 
 def _fake_evaluation(z, ok=True):
@@ -150,6 +160,7 @@ def _fake_evaluation(z, ok=True):
         impact_max=jnp.asarray(obj - 0.6),
         rho=jnp.asarray(0.5),
         penalty=jnp.asarray(0.0),
+        clearance=jnp.asarray(4e-5),
         gait=gait,
         links=jnp.asarray([0.018, 0.019, 0.008, 0.018]),
         theta_bt=jnp.asarray(1.3),
@@ -157,6 +168,7 @@ def _fake_evaluation(z, ok=True):
         grad=jnp.asarray(2 * (z - z_opt)),
         grad_impact=jnp.asarray(2 * (z - z_opt)),
         grad_rho=jnp.zeros(4),
+        grad_clearance=jnp.zeros(4),
         dx_dz=jnp.zeros((4, 10)),
     )
 
@@ -261,7 +273,7 @@ def fourbar():
 @pytest.fixture(scope="module")
 def gradient_check(fourbar):
     """Table I's evaluation with its gradient, and central differences of re-solved gaits at two
-    steps (16 solves): FD_STEP for the impact, RHO_FD_STEP for rho."""
+    steps (16 solves): FD_STEP for the impact and the clearance, RHO_FD_STEP for rho."""
     from optimize.objectives import evaluate
 
     base, config, par, spec, x0 = fourbar
@@ -269,44 +281,55 @@ def gradient_check(fourbar):
     ev = evaluate(z, x0, base, spec, par, config, grad=True)
     assert bool(ev.ok), failure_message(ev)
     fd = {}
-    for step, key in ((FD_STEP, "impact"), (RHO_FD_STEP, "rho")):
-        fd[key] = []
+    for step, keys in ((FD_STEP, ("impact", "clearance")), (RHO_FD_STEP, ("rho",))):
+        for key in keys:
+            fd[key] = []
         for e in np.eye(4):
             plus, minus = (
                 evaluate(z + s * step * e, ev.gait.x, base, spec, par, config, grad=False) for s in (1, -1)
             )
             assert bool(plus.ok) and bool(minus.ok)
             assert max(float(plus.gait.residual), float(minus.gait.residual)) <= 1e-11
-            fd[key].append((float(getattr(plus, key)) - float(getattr(minus, key))) / (2 * step))
+            for key in keys:
+                fd[key].append((float(getattr(plus, key)) - float(getattr(minus, key))) / (2 * step))
     return ev, fd
 
 
-def _check(grad, fd, rtol):
+def _check(grad, fd, rtol, floor):
     g, f = np.asarray(grad), np.asarray(fd)
-    assert np.linalg.norm(f) > 1e-3, f  # the objective does depend on the design
+    assert np.linalg.norm(f) > floor, f  # the objective does depend on the design
     err = np.abs(g - f) / np.linalg.norm(f)
     assert np.all(err <= rtol), (g, f, err)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "key,grad,rtol", [("impact", "grad_impact", GRAD_RTOL), ("rho", "grad_rho", RHO_RTOL)]
+    "key,grad,rtol,floor",
+    [
+        ("impact", "grad_impact", GRAD_RTOL, 1e-3),  # [body weights per unit z]
+        ("rho", "grad_rho", RHO_RTOL, 1e-3),
+        ("clearance", "grad_clearance", GRAD_RTOL, 1e-7),  # [m per unit z]
+    ],
 )
-def test_gradients_match_central_differences_of_resolved_gaits(gradient_check, key, grad, rtol):
+def test_gradients_match_central_differences_of_resolved_gaits(gradient_check, key, grad, rtol, floor):
     ev, fd = gradient_check
-    _check(getattr(ev, grad), fd[key], rtol)
+    _check(getattr(ev, grad), fd[key], rtol, floor)
 
 
 @pytest.mark.slow
 def test_combined_gradient_is_the_chain_rule_of_its_checked_parts(gradient_check, fourbar):
-    """The combined objective is a scalar function of (impact, rho), so its gradient is the chain
-    rule of the two parts checked above (the penalty is off: Table I's rho 0.557 < rho_max 0.9);
-    central differences of it would inherit rho's noise at the impact's step."""
+    """The combined objective is a scalar function of (impact, rho, clearance), so its gradient is
+    the chain rule of the three parts checked above (the stability penalty is off: Table I's rho
+    0.557 < rho_max 0.9; the clearance penalty acts if Table I's smooth clearance is below the floor)."""
     ev, _ = gradient_check
     spec = fourbar[3]
-    assert float(ev.rho) < float(spec.rho_max) and float(ev.penalty) == 0.0
-    want = float(spec.w_impact) * np.asarray(ev.grad_impact) + float(spec.w_efficiency) * np.asarray(
-        ev.grad_rho
+    assert float(ev.rho) < float(spec.rho_max)
+    deficit_mm = max(float(spec.clearance_min) - float(ev.clearance), 0.0) * 1e3
+    assert float(ev.penalty) == pytest.approx(float(spec.w_clearance) * deficit_mm**2, abs=1e-15)
+    want = (
+        float(spec.w_impact) * np.asarray(ev.grad_impact)
+        + float(spec.w_efficiency) * np.asarray(ev.grad_rho)
+        - 2.0 * float(spec.w_clearance) * deficit_mm * 1e3 * np.asarray(ev.grad_clearance)
     )
     np.testing.assert_allclose(np.asarray(ev.grad), want, rtol=1e-12, atol=1e-15)
 
@@ -325,8 +348,33 @@ def test_comparison_table_formats_integer_and_missing_values():
     assert "| impact objective: smooth peak F_n [W] | 9.8153 | - |" in table
 
 
+def test_short_optimisation_run_lowers_the_impact(fourbar, tmp_path):
+    """The issue's CI run: two Adam iterations of the real loop on the four-bar walker lower the
+    impact objective (w_efficiency = w_clearance = 0, rho_gradient off: the gradient is then the
+    whole gradient of the objective, the stability penalty being zero at rho ~ 0.56 < rho_max). The
+    cheapest value-and-gradient program (no spectral-radius tangents) still compiles for ~5 min on
+    the 2-core CPU. Measured alone in pytest, one other job running: 577 s; before that in a cold
+    cache with two other jobs: first iteration 399 s, second 89 s, impact 9.8153 -> 9.7378 W, and a
+    third Adam step (lr 0.25) lost the gait (residual 0.028), which is why the run stops at two."""
+    base, config, par, _, x0 = fourbar
+    spec = ObjectiveSpec.make(w_efficiency=0.0, w_clearance=0.0)
+    settings = loop.LoopSettings(max_iters=2, patience=10, rho_gradient=False)
+    log = tmp_path / "log.jsonl"
+    res = loop.run(base, config, par, spec, x0, settings=settings, log_path=log, stream=False)
+    hist = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [h["ok"] for h in hist] == [True, True], hist
+    first, second = hist[0]["objective"], hist[1]["objective"]
+    # regression pin (README, optimize: Measured): Table I's impact objective, 9.8153 W
+    assert first == pytest.approx(9.8153, abs=1e-3)
+    assert second < first - 1e-3, (first, second)  # Adam step 0.25 in each z: predicted ~0.075 W
+    assert float(res.evaluation.objective) == pytest.approx(second, rel=1e-12)
+    assert res.history[-1]["grad_norm"] > 0.0
+
+
 @pytest.mark.slow
 def test_short_optimisation_lowers_the_objective(fourbar, tmp_path):
+    """Three iterations of the combined objective with the rho gradient (its program compiles for
+    ~10 min on the 2-core CPU, hence slow)."""
     base, config, par, spec, x0 = fourbar
     settings = loop.LoopSettings(max_iters=3, patience=10)
     res = loop.run(
