@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from jaxwalk.step_map import _hermite
 
@@ -66,3 +67,31 @@ def test_hermite_velocities_do_not_amplify_position_round_off():
     bumped = _hermite(q.at[1, 0].add(1e-12), v, a, z, z, H)(tau)
     assert abs(float(bumped[0][0] - base[0][0])) <= 1e-12  # positions move by at most the error
     assert abs(float(bumped[1][0] - base[1][0])) <= 1e-15  # velocities do not depend on the positions
+
+
+def test_swing_clearance_is_a_soft_minimum_over_the_passing_window():
+    from jaxwalk.step_map import CLEARANCE_TEMPERATURE as T
+    from jaxwalk.step_map import swing_clearance
+
+    n, step = 2001, 0.3
+    s = np.linspace(0.0, 1.0, n)
+    swing_x = -step + 2 * step * s  # from a step behind the stance foot (at 0) to a step ahead
+    height = 4e-5 + 2e-3 * (s - 0.5) ** 2  # lowest (40 um) as it passes the stance foot
+    height[:50] = height[-50:] = -1e-3  # lift-off / touchdown below it: outside the window
+    lp = np.zeros((n, 2, 2))
+    lp[:, 1, 0], lp[:, 1, 1] = swing_x, height
+    before = np.ones(n, bool)
+    c = float(swing_clearance(jnp.asarray(lp), jnp.asarray(before)))
+    # soft minimum: below the sampled minimum by at most T log(#samples within a few T of it)
+    near = np.abs(swing_x) <= 0.25 * step
+    m = height[near].min()
+    assert m - T * np.log(near.sum()) <= c <= m
+    assert c > m - 5 * T
+    # samples after the touchdown do not count
+    lp2 = lp.copy()
+    lp2[n // 2 + 1 :, 1, 1] = -1.0
+    before2 = np.arange(n) <= n // 2
+    assert float(swing_clearance(jnp.asarray(lp2), jnp.asarray(before2))) == pytest.approx(c, abs=2 * T)
+    # and it is differentiable: d c / d (uniform lift) = 1
+    g = jax.grad(lambda dy: swing_clearance(jnp.asarray(lp).at[:, 1, 1].add(dy), jnp.asarray(before)))(0.0)
+    assert float(g) == pytest.approx(1.0, rel=1e-12)
