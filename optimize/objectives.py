@@ -45,8 +45,8 @@ central difference of the first-order product ``J v`` (2 tangents, Re v and Im v
 ``(x* +- h dx*_i, p(z +- h e_i))``, so the program needs first derivatives of the map only: the
 exact route (a jvp of the jvp, 8 second-order tangent pairs) ran out of memory while compiling
 (> 14 GB on the 23 GB machine), and autodiff of the multipliers would differentiate all 10 columns
-of J. ``h = ObjectiveSpec.rho_step``: its noise floor and the steps compared are in the README (optimize,
-Measured) and in tests/test_optimize.py.
+of J. ``h = ObjectiveSpec.rho_step`` (1e-4): the steps compared are in the README (optimize, Measured) and
+in tests/test_optimize.py.
 
 The plain objectives (:func:`impact_objective`, :func:`efficiency_objective`,
 :func:`combined_objective`) are pure, traceable functions of (z, x0, base) for readers and for
@@ -71,9 +71,9 @@ from jaxwalk.simulate import make_state, prepare, simulate_steps
 from optimize.params import N_DESIGN, Parametrization
 
 IMPACT_STEPS = 500  # fixed steps after the touchdown section in the impact window (50 ms at dt = 1e-4)
-RHO_STEP = (
-    1e-4  # [z units] central-difference step of J v in rho's gradient (1e-3 agrees to 7e-4; 1e-6 is 3 % off)
-)
+# [z units] central-difference step of J v in rho's gradient. Measured on Table I: the gradient at
+# 1e-4 and at 3e-5 agree to 1.6e-6 of |grad rho|, at 1e-5 they differ by 6e-6 (round-off: ~1e-11 / h)
+RHO_STEP = 1e-4
 
 
 @jax.tree_util.register_dataclass

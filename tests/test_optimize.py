@@ -1,11 +1,12 @@
 """optimize: objectives, loop, report and CLI.
 
-Fast tests check the pieces without a walker (the smooth peak's closed form, the penalty, the Adam
+Fast tests check the pieces without a walker (the smooth peak's closed form, the penalties, the Adam
 loop and its failure handling on a stand-in evaluation, the CLI's settings) and the spectral radius'
-first-order gradient formula on a smooth 3-D map. The four-bar tests are ``slow``: the gradient of
-each objective against central differences of re-solved periodic gaits, and a short optimisation run
-(compiling the four-bar value-and-gradient program alone takes ~10 min on the 2-core CPU; README,
-optimize section).
+first-order gradient formula on a smooth 3-D map, plus the issue's short optimisation run on the
+four-bar walker (two Adam iterations of the impact objective, ~10 min: its program compiles for
+~5 min). The other four-bar tests are ``slow``: the gradient of each objective part against central
+differences of re-solved periodic gaits, and three iterations of the combined objective (its
+value-and-gradient program compiles for ~10 min on the 2-core CPU; README, optimize section).
 """
 
 import argparse
@@ -37,15 +38,14 @@ GRAD_RTOL = 1e-5  # issue requirement: IFT gradient vs central differences of re
 # Measured on Table I (impact gradient -0.2616 W per unit z_2): <= 1.2e-6 relative at 1e-5; 7.7e-6 at
 # 1e-6, where round-off dominates (the impact of gaits re-converged from different starts spread 3e-12).
 FD_STEP = 1e-5
-# The spectral radius at x* is not smooth enough for the issue's 1e-5: recomputed at gaits of the
-# same design re-converged from different starts (residuals 4e-14..9e-13), it spread over 9.5e-8
-# (0.55673976..0.55673986), so any difference quotient of rho with step h carries ~1e-7 / h of
-# noise, ~0.5 % of |d rho / dz| = 0.09 at h = 1e-4 and 20 % at h = 1e-6 (measured: 21 %). The rho
-# gradient (and so the combined objective's, which contains it) is therefore checked where the noise
-# allows, at h = RHO_FD_STEP, against RHO_RTOL: measured 1.2e-3..3.3e-3 (RHO_STEP = 1e-4). Below the
-# issue's requirement; the issue says so.
+# The spectral radius: rho is a function of J at x*, so its difference quotients see J's round-off.
+# With the touchdown velocities from the cubic Hermite of (v, a) (jaxwalk.step_map._hermite) rho moves
+# by ~5e-12 when x* moves by 1e-14 (before, with the quintic's derivative: ~5e-8, and this check
+# reached 3.3e-3 only), i.e. ~5e-12 / h of noise in a difference quotient: 6e-7 of |d rho / dz| =
+# 0.09 at h = 1e-4, where the truncation error is smaller still (1e-4 and 2e-4 agree to 1.4e-6).
+# Measured on Table I: the gradient (RHO_STEP = 1e-4) vs central differences at 1e-4: <= 3.6e-7.
 RHO_FD_STEP = 1e-4
-RHO_RTOL = 2e-2
+RHO_RTOL = GRAD_RTOL
 
 
 # --- fast ----------------------------------------------------------------------------------------
