@@ -204,7 +204,7 @@ def efficiency_objective(z, x0, base: WalkerParams, par: Parametrization, config
 
 
 def combined_objective(z, x0, base: WalkerParams, par: Parametrization, config: WalkerConfig, spec=None):
-    """Objective (c): :func:`combine` of (a) and (b) on one periodic gait."""
+    """Objective (c): :func:`combine` of (a), (b) and the swing-foot clearance on one periodic gait."""
     spec = ObjectiveSpec.make() if spec is None else spec
     p = par.params(z, base)
     gait = periodic_gait(x0, p, config, differentiable_multipliers=True)

@@ -373,10 +373,12 @@ def test_short_optimisation_run_lowers_the_impact(fourbar, tmp_path):
 
 @pytest.mark.slow
 def test_short_optimisation_lowers_the_objective(fourbar, tmp_path):
-    """Three iterations of the combined objective with the rho gradient (its program compiles for
-    ~10 min on the 2-core CPU, hence slow)."""
+    """Three iterations of the combined objective with the rho gradient and the clearance penalty
+    (its program compiles for ~10 min on the 2-core CPU, hence slow). Learning rate 0.05: the
+    full run's 0.25 first overshoots into the clearance penalty (10.374 -> 10.429 -> 10.415, below
+    the start only from its fifth iterate; README, optimize: Full runs)."""
     base, config, par, spec, x0 = fourbar
-    settings = loop.LoopSettings(max_iters=3, patience=10)
+    settings = loop.LoopSettings(learning_rate=0.05, max_iters=3, patience=10)
     res = loop.run(
         base, config, par, spec, x0, settings=settings, log_path=tmp_path / "log.jsonl", stream=False
     )
