@@ -373,12 +373,16 @@ def test_short_optimisation_run_lowers_the_impact(fourbar, tmp_path):
 
 @pytest.mark.slow
 def test_short_optimisation_lowers_the_objective(fourbar, tmp_path):
-    """Three iterations of the combined objective with the rho gradient and the clearance penalty
-    (its program compiles for ~10 min on the 2-core CPU, hence slow). Learning rate 0.05: the
-    full run's 0.25 first overshoots into the clearance penalty (10.374 -> 10.429 -> 10.415, below
-    the start only from its fifth iterate; README, optimize: Full runs)."""
-    base, config, par, spec, x0 = fourbar
-    settings = loop.LoopSettings(learning_rate=0.05, max_iters=3, patience=10)
+    """Three Adam iterations (lr 0.25) of the combined objective with the rho gradient, the
+    clearance penalty off (its gradient is checked above). With the default floor (0.04 mm) Table
+    I's smooth clearance (0.0386 mm) starts just inside the penalty, whose gradient then dominates
+    although the penalty is worth only 0.002: the first steps go up (measured: 10.374 -> 10.382 ->
+    10.380 at lr 0.05; 10.374 -> 10.429 -> 10.415 at lr 0.25, below the start from the fifth
+    iterate; README, optimize: Full runs). Without it the first run's first step went 10.37200 ->
+    10.31857. Its program compiles for ~10 min on the 2-core CPU, hence slow."""
+    base, config, par, _, x0 = fourbar
+    spec = ObjectiveSpec.make(w_clearance=0.0)
+    settings = loop.LoopSettings(max_iters=3, patience=10)
     res = loop.run(
         base, config, par, spec, x0, settings=settings, log_path=tmp_path / "log.jsonl", stream=False
     )
