@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 DEFAULTS = {
-    "walker": {"param_set": "A", "slope_deg": -1.0},
+    "walker": {"param_set": "A", "slope_deg": -1.0, "guess_from_deg": None},
     "bounds": {},
     "objective": {},
     "loop": {},
@@ -71,7 +71,7 @@ def run_from_settings(cfg: dict, stream=None) -> dict:
     from jaxwalk.presets import default_params
     from optimize import report
     from optimize.loop import LoopSettings, run
-    from optimize.objectives import ObjectiveSpec, gait_guess
+    from optimize.objectives import ObjectiveSpec, followed_guess, gait_guess
     from optimize.params import DesignBounds, make_parametrization
 
     def known(cls, sec):
@@ -81,6 +81,10 @@ def run_from_settings(cfg: dict, stream=None) -> dict:
             raise ValueError(f"[{sec}]: unknown keys {sorted(bad)} (known: {sorted(names)})")
         return {k: tuple(v) if isinstance(v, list) else v for k, v in cfg[sec].items()}
 
+    for sec in ("walker", "report"):
+        bad = set(cfg[sec]) - set(DEFAULTS[sec])
+        if bad:
+            raise ValueError(f"[{sec}]: unknown keys {sorted(bad)} (known: {sorted(DEFAULTS[sec])})")
     w = cfg["walker"]
     base = default_params(float(w["slope_deg"]), w["param_set"])
     config = WalkerConfig(knee="fourbar")
@@ -91,8 +95,17 @@ def run_from_settings(cfg: dict, stream=None) -> dict:
     out = Path(rep["out"])
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    print(f"[optimize] guess of the Table I gait at {w['slope_deg']} deg ...", file=stream, flush=True)
-    x0 = gait_guess(base, config)
+    start_deg = w.get("guess_from_deg")
+    if start_deg is None or float(start_deg) == float(w["slope_deg"]):
+        print(f"[optimize] guess of the Table I gait at {w['slope_deg']} deg ...", file=stream, flush=True)
+        x0 = gait_guess(base, config)
+    else:
+        print(
+            f"[optimize] Table I gait guessed at {start_deg} deg, followed to {w['slope_deg']} deg ...",
+            file=stream,
+            flush=True,
+        )
+        x0 = followed_guess(base, config, float(start_deg), stream=stream)
     res = run(base, config, par, spec, x0, settings=loop_settings, log_path=out / "log.jsonl", stream=stream)
     first = res.history[0]
     result = dict(

@@ -58,12 +58,13 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxwalk import periodic
+from jaxwalk import continuation, periodic
 from jaxwalk import step_map as sm
 from jaxwalk.params import WalkerConfig, WalkerParams
 from jaxwalk.periodic import PeriodicGait, periodic_gait
@@ -385,6 +386,42 @@ def gait_guess(p: WalkerParams, config: WalkerConfig, n_steps: int = REFINE_STEP
         return periodic.gait_guess(p, config, n_steps)
     except ValueError as err:
         raise DesignFailure(str(err)) from None
+
+
+#: largest slope increment [deg] of :func:`followed_guess` (Table I's gait follows 0.2 deg steps)
+FOLLOW_STEP_DEG = 0.2
+
+
+def follow_slopes(from_deg: float, to_deg: float, max_step: float = FOLLOW_STEP_DEG) -> list[float]:
+    """Equally spaced slopes from ``from_deg`` to ``to_deg`` (both included), at most ``max_step`` apart."""
+    n = math.ceil(abs(to_deg - from_deg) / max_step - 1e-9)
+    if n <= 0:
+        return [float(to_deg)]
+    return [float(s) for s in np.linspace(from_deg, to_deg, n + 1)]
+
+
+def followed_guess(p: WalkerParams, config: WalkerConfig, from_deg: float, stream=False) -> np.ndarray:
+    """The periodic gait of ``p`` (section state) followed from the walked guess at ``from_deg``.
+
+    Near the slope where a gait ends, a walk from the default initial state may fall although the
+    periodic gait exists (Table I at -0.6 deg: it walks from the -0.8 deg gait). This guesses the gait
+    at ``from_deg`` (:func:`gait_guess`), then follows it to ``p.slope`` in increments of at most
+    ``FOLLOW_STEP_DEG`` (:func:`jaxwalk.continuation.follow_gait`).
+
+    Raises:
+        DesignFailure: no guess at ``from_deg``, or the gait was lost on the way.
+    """
+    target = math.degrees(float(p.slope))
+    slopes = follow_slopes(from_deg, target)
+    x0 = gait_guess(p.replace(slope=math.radians(from_deg)), config)
+    gaits = continuation.follow_gait(p, config, slopes, x0, stream=stream)
+    lost = [g["slope_deg"] for g in gaits if not g["converged"]]
+    if lost:
+        raise DesignFailure(
+            f"the periodic gait followed from {from_deg:+.3f} deg was lost at {lost[0]:+.3f} deg "
+            f"(target {target:+.3f} deg)"
+        )
+    return np.asarray(gaits[-1]["x"])
 
 
 def failure_message(ev: Evaluation) -> str | None:

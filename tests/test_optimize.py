@@ -26,6 +26,7 @@ from optimize.objectives import (
     ObjectiveSpec,
     combine,
     failure_message,
+    follow_slopes,
     gait_guess,
     soft_peak,
 )
@@ -235,15 +236,35 @@ def test_cli_rejects_unknown_keys_before_simulating(tmp_path, capsys):
     assert rc == 2 and "unknown keys ['w_impakt']" in capsys.readouterr().err
 
 
-def test_example_toml_parses():
-    cfg = cli.settings(_args(config=str(cli_example())))
+@pytest.mark.parametrize("section", ["walker", "report"])
+def test_cli_rejects_unknown_walker_and_report_keys(tmp_path, capsys, section):
+    toml = tmp_path / "o.toml"
+    toml.write_text(f"[{section}]\nguess_form_deg = -1.0\n")
+    rc = cli.main(["--config", str(toml), "--out", str(tmp_path / "out")])
+    assert rc == 2 and f"[{section}]: unknown keys ['guess_form_deg']" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["optimize.toml", "optimize_shallow.toml"])
+def test_example_toml_parses(name):
+    cfg = cli.settings(_args(config=str(cli_example(name))))
     assert cfg["report"]["walk_steps"] == 100
+    assert set(cfg["walker"]) <= set(cli.DEFAULTS["walker"])
+    assert set(cfg["report"]) <= set(cli.DEFAULTS["report"])
 
 
-def cli_example():
+def test_follow_slopes_steps_at_most_max_step_and_ends_on_both_slopes():
+    assert follow_slopes(-1.0, -0.6) == pytest.approx([-1.0, -0.8, -0.6])
+    s = follow_slopes(-1.0, -0.45, 0.2)
+    assert s[0] == -1.0 and s[-1] == -0.45 and len(s) == 4
+    assert np.all(np.abs(np.diff(s)) <= 0.2 + 1e-12)
+    assert follow_slopes(-0.6, -1.0, 0.25) == pytest.approx([-0.6, -0.8, -1.0])
+    assert follow_slopes(-1.0, -1.0) == [-1.0]
+
+
+def cli_example(name="optimize.toml"):
     from pathlib import Path
 
-    return Path(__file__).resolve().parent.parent / "examples" / "optimize.toml"
+    return Path(__file__).resolve().parent.parent / "examples" / name
 
 
 def test_add_optimize_registers_a_subcommand():
