@@ -50,6 +50,41 @@ def walk(x, p: WalkerParams, config: WalkerConfig, n_steps: int = 100) -> dict:
     return continuation.walk_slopes(p, config, [slope_deg], q0, qd0, n_steps)[0]
 
 
+def protocol_walks(
+    p: WalkerParams, config: WalkerConfig, gaits: list[dict], n_steps: int = 100
+) -> list[dict]:
+    """The paper's protocol on the continuation's slopes: walk ``n_steps`` on each slope from the
+    periodic gait of the slope before it (the first slope from its own gait).
+
+    The start state of slope k is the fixed point of the last converged gait before it in ``gaits``
+    (:func:`jaxwalk.continuation.follow_gait`'s records), so a walk can succeed on a slope where the
+    periodic gait was not found (or fail where it was: the gait exists, the previous one lies outside
+    its basin). All slopes walk in one batched call (:func:`jaxwalk.continuation.walk_slopes`).
+
+    Returns:
+        one dict per slope: ``slope_deg``, ``steps``, ``stable``, ``status`` and ``start_deg`` (the
+        slope whose gait it started from; None and not walked if no gait before it converged).
+    """
+    starts, last = [], None
+    for k, g in enumerate(gaits):
+        starts.append(last if k else (g if g["converged"] else None))
+        if g["converged"]:
+            last = g
+    idx = [k for k, st in enumerate(starts) if st is not None]
+    out = [
+        dict(slope_deg=g["slope_deg"], steps=0, stable=False, status="no gait to start from", start_deg=None)
+        for g in gaits
+    ]
+    if idx:
+        slopes = [gaits[k]["slope_deg"] for k in idx]
+        xs = np.stack([starts[k]["x"] for k in idx])
+        # the start section state put on the walked slope, as jaxwalk.reproduce's slope protocol does
+        q0, qd0 = continuation.section_states_to_q(xs, p, config, slopes)
+        for k, w in zip(idx, continuation.walk_slopes(p, config, slopes, q0, qd0, n_steps), strict=True):
+            out[k] = dict(w, start_deg=starts[k]["slope_deg"])
+    return out
+
+
 def verify(
     z,
     base: WalkerParams,
@@ -109,10 +144,17 @@ def verify(
     if slopes_deg is not None:
         gaits = continuation.follow_gait(p, config, list(slopes_deg), gait.x, stream=stream)
         out["continuation"] = [
-            {k: g[k] for k in ("slope_deg", "converged", "spectral_radius", "stability", "cot")}
+            {k: g[k] for k in ("slope_deg", "converged", "spectral_radius", "stability", "cot", "x")}
             for g in gaits
         ]
         out["loss_of_stability"] = continuation.loss_of_stability(gaits)
+        out["protocol"] = protocol_walks(p, config, gaits, n_steps)
+        walked = continuation.last_stable(out["protocol"])
+        out["last_walked"] = (
+            dict(slope_deg=walked["slope_deg"], cot=abs(math.sin(math.radians(walked["slope_deg"]))))
+            if walked
+            else dict(slope_deg=None, cot=None)
+        )
     return out
 
 
@@ -158,6 +200,11 @@ def comparison_table(table_i: dict, optimum: dict) -> str:
             row("last stable slope followed [deg]", "last_stable_deg", ".3f", sub="loss_of_stability")
         )
         lines.append(row("COT at loss of stability", "cot", ".5f", sub="loss_of_stability"))
+    if "last_walked" in table_i or "last_walked" in optimum:
+        lines.append(
+            row("shallowest slope walked, paper's protocol [deg]", "slope_deg", ".3f", sub="last_walked")
+        )
+        lines.append(row("COT there (sin|slope|)", "cot", ".5f", sub="last_walked"))
     return "\n".join(lines)
 
 

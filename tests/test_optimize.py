@@ -355,6 +355,39 @@ def test_combined_gradient_is_the_chain_rule_of_its_checked_parts(gradient_check
     np.testing.assert_allclose(np.asarray(ev.grad), want, rtol=1e-12, atol=1e-15)
 
 
+def test_protocol_walks_start_each_slope_from_the_last_converged_gait_before_it(monkeypatch):
+    from optimize import report
+
+    gaits = [
+        dict(slope_deg=-0.6, converged=True, x=np.full(10, 0.6)),
+        dict(slope_deg=-0.55, converged=False, x=np.full(10, np.nan)),
+        dict(slope_deg=-0.5, converged=True, x=np.full(10, 0.5)),
+        dict(slope_deg=-0.45, converged=True, x=np.full(10, 0.45)),
+    ]
+    seen = {}
+
+    def fake_q(xs, p, config, slopes):
+        seen["x"], seen["on"] = np.asarray(xs)[:, 0], list(slopes)
+        return np.asarray(xs)[:, :6], np.asarray(xs)[:, :6]
+
+    def fake_walk(p, config, slopes, q0, qd0, n_steps):
+        return [
+            dict(slope_deg=s, steps=n_steps if s < -0.47 else 3, stable=s < -0.47, status="x") for s in slopes
+        ]
+
+    monkeypatch.setattr(report.continuation, "section_states_to_q", fake_q)
+    monkeypatch.setattr(report.continuation, "walk_slopes", fake_walk)
+    out = report.protocol_walks(None, None, gaits, 100)
+    # -0.6 from its own gait, -0.55 and -0.5 from -0.6's (-0.55 failed), -0.45 from -0.5's
+    assert [w["start_deg"] for w in out] == [-0.6, -0.6, -0.6, -0.5]
+    assert list(seen["x"]) == [0.6, 0.6, 0.6, 0.5] and seen["on"] == [-0.6, -0.55, -0.5, -0.45]
+    assert [w["stable"] for w in out] == [True, True, True, False]
+    gaits[0]["converged"] = False  # no converged gait before -0.5: not walked, and said so
+    out = report.protocol_walks(None, None, gaits, 100)
+    assert [w["status"] for w in out[:3]] == ["no gait to start from"] * 3
+    assert out[3]["start_deg"] == -0.5 and seen["on"] == [-0.45]
+
+
 def test_comparison_table_formats_integer_and_missing_values():
     """Regression: the full run's verification died formatting the (integer) steps walked."""
     from optimize.report import comparison_table
