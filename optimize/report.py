@@ -139,7 +139,6 @@ def verify(
         clearance_soft=float(ev.clearance),
         x=np.asarray(gait.x).tolist(),
     )
-    out["walk"] = walk(gait.x, p, config, n_steps)
     out["descriptors"] = descriptors(gait.x, float(gait.period), p, config)
     if slopes_deg is not None:
         gaits = continuation.follow_gait(p, config, list(slopes_deg), gait.x, stream=stream)
@@ -155,6 +154,13 @@ def verify(
             if walked
             else dict(slope_deg=None, cot=None)
         )
+    # the plain walk: the protocol's first walk when that one already started from this gait
+    first = out.get("protocol", [{}])[0]
+    own = first.get("start_deg") is not None and first["start_deg"] == first["slope_deg"]
+    if own and math.isclose(first["slope_deg"], out["slope_deg"], abs_tol=1e-9):
+        out["walk"] = {k: first[k] for k in ("slope_deg", "steps", "stable", "status")}
+    else:
+        out["walk"] = walk(gait.x, p, config, n_steps)
     return out
 
 

@@ -388,6 +388,53 @@ def test_protocol_walks_start_each_slope_from_the_last_converged_gait_before_it(
     assert out[3]["start_deg"] == -0.5 and seen["on"] == [-0.45]
 
 
+@pytest.mark.parametrize("slopes", [None, [-0.8, -0.7], [-1.0, -0.9]])
+def test_verify_walks_the_design_slope_once(monkeypatch, slopes):
+    """The plain walk is the protocol's first walk when the continuation starts at the design slope."""
+    from optimize import report
+
+    fourbar_p = types.SimpleNamespace(
+        b1=0.018, b2=0.019, b3=0.008, b4=0.018, theta_bt=1.0, slope=math.radians(-1.0)
+    )
+    gait = types.SimpleNamespace(
+        x=jnp.zeros(10),
+        residual=0.0,
+        spectral_radius=0.5,
+        stability=lambda: "stable",
+        period=0.7,
+        speed=0.46,
+        cot=0.017,
+    )
+    ev = types.SimpleNamespace(gait=gait, impact=9.8, impact_max=9.7, objective=10.4, clearance=4e-5)
+    calls = []
+
+    def fake_walk_slopes(p, config, sl, q0, qd0, n_steps):
+        calls.append(list(sl))
+        return [dict(slope_deg=s, steps=n_steps, stable=True, status="ok") for s in sl]
+
+    def follow(p, c, sl, x0, stream=None):
+        return [
+            dict(
+                slope_deg=s, converged=True, spectral_radius=0.5, stability="stable", cot=0.01, x=np.zeros(10)
+            )
+            for s in sl
+        ]
+
+    monkeypatch.setattr(report, "evaluate", lambda *a, **k: ev)
+    monkeypatch.setattr(report, "failure_message", lambda e: None)
+    monkeypatch.setattr(report, "descriptors", lambda *a: {})
+    monkeypatch.setattr(report.continuation, "follow_gait", follow)
+    monkeypatch.setattr(report.continuation, "section_states_to_q", lambda xs, *a: (np.zeros(6), np.zeros(6)))
+    monkeypatch.setattr(report.continuation, "walk_slopes", fake_walk_slopes)
+    par = types.SimpleNamespace(params=lambda z, base: fourbar_p)
+    out = report.verify(
+        np.zeros(4), None, par, None, np.zeros(10), spec=ObjectiveSpec.make(), slopes_deg=slopes
+    )
+    assert out["walk"] == dict(slope_deg=-1.0, steps=100, stable=True, status="ok")
+    want = {None: [[-1.0]], (-0.8, -0.7): [[-0.8, -0.7], [-1.0]], (-1.0, -0.9): [[-1.0, -0.9]]}
+    assert calls == want[tuple(slopes) if slopes else None]
+
+
 def test_comparison_table_formats_integer_and_missing_values():
     """Regression: the full run's verification died formatting the (integer) steps walked."""
     from optimize.report import comparison_table
