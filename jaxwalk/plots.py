@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from jaxwalk import feet, fourbar, kinematics
 from jaxwalk.params import WalkerParams
@@ -294,10 +295,16 @@ KNEE_COLOURS = {"pin": "tab:blue", "fourbar": "tab:red"}
 KNEE_LABELS = {"pin": "JK (pin knee)", "fourbar": "4B (four-bar knee)"}
 FIG6_LAST_STEPS = 4  # steps shown by Fig. 6
 GIF_FPS = 20
-GIF_FIGSIZE = (4.0, 3.0)  # [in]
-GIF_DPI = 60
-GIF_VIEW_HALF_WIDTH = 0.6  # half width of the camera window that follows the hip [m]
+GIF_FIGSIZE = (6.4, 4.8)  # [in] one walker's panel: 640 x 480 px at GIF_DPI
+GIF_DPI = 100
+GIF_MAX_FRAMES = 120  # longer walks are shown at a lower frame rate (still real time): GIFs stay < ~2 MB
+GIF_GREYS = 12  # grey levels of the GIF palette (with 5 shades of each of the 5 drawn colours: 37 colours)
+GIF_VIEW_HEIGHT = 1.3  # camera window that follows the hip: height in leg lengths (width: the panel shape)
+INSET_BOX = (0.63, 0.36, 0.36, 0.52)  # knee inset in its panel: left, bottom, width, height (fractions)
+INSET_PAD_MM = 3.0  # margin of the knee inset around everything it draws [mm]
 GRF_ARROW_M_PER_N = 0.004  # drawn GRF arrow length per newton (60 N -> 0.24 m)
+GRF_COLOUR = "tab:green"
+GRF_ARROW_MAX_M = 0.5  # longest drawn GRF arrow [m]: the heel-strike spike (~600 N) is drawn capped
 GRF_DRAW_THRESHOLD = 0.3  # draw a foot's GRF above this normal force [N] (= events.CONTACT_THRESHOLD)
 
 
@@ -463,99 +470,320 @@ def walker_drawing(q, p: WalkerParams, knee: str) -> dict:
     return jax.vmap(one)(q)
 
 
+@partial(jax.jit, static_argnames="knee")
+def knee_inset_drawing(phi, p: WalkerParams, knee: str) -> dict:
+    """Femur-frame drawing of one knee at kneecap angles ``phi`` (n,), for the animation's inset [m].
+
+    Femur fixed at theta_f = 0, origin at the femoral attachment Pf (the frame of
+    :func:`jaxwalk.fourbar.points` and paper Fig. 3). The pin knee is drawn at the four-bar's ICR at
+    phi = 0, where jaxwalk places the JK knee.
+
+    Returns:
+        dict: ``flexion`` (n,) knee flexion theta_f - theta_t [rad]; ``knee`` (n, 2) the femur's knee
+        point (pin: the joint; four-bar: the ICR at phi = 0); ``tibia`` (n, 2, 2) the tibia stub as
+        (start, end), from Pt (four-bar) or the joint (pin); and for the four-bar ``links``
+        (n, 4, 2, 2) b1..b4 as (start, end), ``joints`` (n, 4, 2) P1..P4, ``pf_pt`` (n, 2, 2) the
+        attachments Pf and Pt, ``icr`` (n, 2).
+    """
+    phi = jnp.asarray(phi)
+    c0 = fourbar.icr(0.0, p)
+    knee_pt = jnp.broadcast_to(c0, (*phi.shape, 2))
+    if knee == "pin":
+        rel = -phi  # theta_k = theta_f - theta_t (eq. 2)
+        start = knee_pt
+    else:
+        rel = fourbar.theta_t_rel(phi, p)
+        pts = fourbar.points(phi, p)
+        start = pts["Pt"]
+    tibia_dir = jnp.stack([jnp.sin(rel), -jnp.cos(rel)], axis=-1)
+    out = dict(
+        knee=knee_pt, tibia=jnp.stack([start, start + STUB_MM / MM * tibia_dir], axis=-2), flexion=-rel
+    )
+    if knee == "fourbar":
+        out["links"] = jnp.stack(
+            [jnp.stack([pts[a], pts[b]], axis=-2) for (a, b), _, _ in _LINK_STYLE.values()], axis=-3
+        )
+        out["joints"] = jnp.stack([pts[k] for k in ("P1", "P2", "P3", "P4")], axis=-2)
+        out["pf_pt"] = jnp.stack([pts["Pf"], pts["Pt"]], axis=-2)
+        out["icr"] = fourbar.icr(phi, p)
+    return out
+
+
+def _inset_limits(k: dict, aspect: float):
+    """(x, y) limits [mm] of the knee inset: every drawn point of every frame, padded, at ``aspect``
+    (width / height) with equal scales."""
+    pts = [k["knee"] + [0.0, STUB_MM], k["tibia"].reshape(-1, 2)]
+    if "links" in k:
+        pts += [k["links"].reshape(-1, 2), k["icr"], k["pf_pt"][:, 0] + [0.0, STUB_MM]]
+    pts = np.concatenate([np.reshape(a, (-1, 2)) for a in pts])
+    lo, hi = pts.min(axis=0) - INSET_PAD_MM, pts.max(axis=0) + INSET_PAD_MM
+    centre, size = (lo + hi) / 2, hi - lo
+    size = np.maximum(size, [size[1] * aspect, size[0] / aspect])
+    return tuple(zip(centre - size / 2, centre + size / 2, strict=True))
+
+
+class _WalkPanel:
+    """One walker of an animation: the walk in the slope frame and an inset on the knee of leg 1.
+
+    Args:
+        fig: the Figure; ``box`` (left, bottom, width, height) its part of it, in figure fractions.
+        traj: mapping of trajectory arrays (t, q, grf, contact_pos); p: parameters; knee: its kind.
+        times: (n_frames,) animation times [s]: each frame shows the last sample at or before it.
+    """
+
+    def __init__(self, fig: Figure, box, traj, p: WalkerParams, knee: str, times):
+        t = np.asarray(traj["t"])
+        self.t, self.knee = t, knee
+        idx = np.searchsorted(t, np.asarray(times) + 1e-9, side="right") - 1
+        self.idx = idx.clip(0, len(t) - 1)
+        q = np.asarray(traj["q"])
+        # the drawing of every sample an animation frame shows, computed in two compiled calls
+        used, where = np.unique(self.idx, return_inverse=True)
+        self.row = where.reshape(-1)
+        self.grf = np.asarray(traj["grf"])[used]
+        self.cpos = np.asarray(traj["contact_pos"])[used]
+        self.phi = q[used, 3]
+        self.d = jax.tree_util.tree_map(np.asarray, walker_drawing(q[used], p, knee))
+        k = knee_inset_drawing(q[used, 3], p, knee)
+        self.flexion = np.asarray(k.pop("flexion"))
+        self.k = {name: np.asarray(a) * MM for name, a in k.items()}
+        self._build_main(fig, box, p)
+        self._build_inset(fig, box)
+
+    def _build_main(self, fig, box, p):
+        x0, y0, w, h = box
+        ax = fig.add_axes((x0 + 0.005 * w, y0 + 0.01 * h, 0.99 * w, 0.86 * h))
+        ax.set_axis_off()
+        self.ax = ax
+        leg_h, depth = float(p.L_f + p.L_t), 0.1  # [m] leg length; the ground band shown below y = 0
+        ax.set_ylim(-depth, GIF_VIEW_HEIGHT * leg_h)
+        # equal scales: the window's width follows from the axes' shape (the camera only pans)
+        (w_in, h_in) = fig.get_size_inches() * (0.99 * w, 0.86 * h)
+        self.half_width = 0.5 * (GIF_VIEW_HEIGHT * leg_h + depth) * w_in / h_in
+        hip = self.d["hip"]
+        x_lo, x_hi = float(np.min(hip[:, 0])) - 2.0, float(np.max(hip[:, 0])) + 2.0
+        ax.fill_between([x_lo, x_hi], [-depth, -depth], [0.0, 0.0], color="0.92", lw=0)
+        ax.plot([x_lo, x_hi], [0.0, 0.0], color="0.3", lw=1.2)
+        ticks = np.arange(np.floor(x_lo * 10) / 10, x_hi, 0.1)
+        ax.plot(np.repeat(ticks, 3), np.tile([0.0, -0.025, np.nan], len(ticks)), color="0.5", lw=0.6)
+        fig.text(
+            x0 + 0.5 * w,
+            y0 + 0.975 * h,
+            f"{KNEE_LABELS[self.knee]}, slope {math.degrees(float(p.slope)):g} deg",
+            ha="center",
+            va="top",
+            fontsize=11,
+            color=KNEE_COLOURS[self.knee],
+            weight="bold",
+        )
+        self.time_text = ax.text(0.01, 0.97, "", transform=ax.transAxes, fontsize=9, va="top")
+
+        def line(**kw):
+            (ln,) = ax.plot([], [], solid_capstyle="round", **kw)
+            return ln
+
+        colours = ("0.15", "0.6")  # leg 1, leg 2
+        self.femur = [line(color=c, lw=4.0) for c in colours]
+        self.tibia = [line(color=c, lw=3.0) for c in colours]
+        self.foot = [line(color=c, lw=1.5) for c in colours]
+        self.links = [[line(color=_LINK_STYLE[k][1], lw=1.2) for k in _LINK_STYLE] for _ in range(2)]
+        (self.hip,) = ax.plot([], [], "o", color="k", ms=7, zorder=5)
+        # the knee the inset shows, ringed
+        (self.ring,) = ax.plot([], [], "o", ms=16, mfc="none", mec="tab:red", mew=1.0, zorder=6)
+        self.arrows = []
+
+    def _build_inset(self, fig, box):
+        x0, y0, w, h = box
+        ax = fig.add_axes((x0 + INSET_BOX[0] * w, y0 + INSET_BOX[1] * h, INSET_BOX[2] * w, INSET_BOX[3] * h))
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        for s in ax.spines.values():
+            s.set_edgecolor("tab:red")
+        slot = fig.get_size_inches() * (INSET_BOX[2] * w, INSET_BOX[3] * h)
+        (x_lo, x_hi), (y_lo, y_hi) = _inset_limits(self.k, slot[0] / slot[1])
+        ax.set_xlim(x_lo, x_hi)
+        ax.set_ylim(y_lo, y_hi)
+        ax.set_title("knee of leg 1 (femur frame)", fontsize=8, pad=2)
+        self.inset = ax
+        knee = self.k["knee"][0]
+        fourbar_knee = self.knee == "fourbar"
+        top = (self.k["pf_pt"][0, 0] if fourbar_knee else knee) + np.array([0.0, STUB_MM])
+        ax.plot(*np.array([top - [0.0, STUB_MM], top]).T, color="0.6", lw=7, solid_capstyle="round")
+        (self.in_tibia,) = ax.plot([], [], color="0.8", lw=7, solid_capstyle="round", zorder=1)
+        if fourbar_knee:
+            styles = _LINK_STYLE.values()
+            self.in_links = [ax.plot([], [], color=c, lw=1.3 * lw, zorder=3)[0] for _, c, lw in styles]
+            (self.in_joints,) = ax.plot([], [], "o", ms=5, mfc="white", mec="k", ls="none", zorder=4)
+            (self.in_attach,) = ax.plot([], [], "s", ms=5, color="0.3", ls="none", zorder=4)
+            (self.in_icr,) = ax.plot([], [], "*", color="tab:red", ms=9, zorder=6)
+        else:
+            ax.plot(*knee, "o", ms=8, mfc="white", mec="k", zorder=4)
+        self.in_text = ax.text(0.03, 0.03, "", transform=ax.transAxes, fontsize=7, va="bottom")
+
+    def draw(self, i: int, t_now: float) -> None:
+        """Show animation frame ``i`` (time ``t_now`` [s])."""
+        r = self.row[i]
+        d = self.d
+        for a in self.arrows:
+            a.remove()
+        self.arrows.clear()
+        for j in range(2):
+            self.femur[j].set_data(*np.array([d["hip"][r], d["knee_f"][r, j]]).T)
+            self.tibia[j].set_data(*np.array([d["knee_t"][r, j], d["ankle"][r, j]]).T)
+            self.foot[j].set_data(*d["foot"][r, j].T)
+            if self.knee == "fourbar":
+                for k, ln in enumerate(self.links[j]):
+                    ln.set_data(*d["links"][r, j, k].T)
+            ft, fn = self.grf[r, j]
+            if fn > GRF_DRAW_THRESHOLD:
+                scale = min(GRF_ARROW_M_PER_N, GRF_ARROW_MAX_M / math.hypot(ft, fn))
+                self.arrows.append(
+                    self.ax.arrow(
+                        *self.cpos[r, j],
+                        scale * ft,
+                        scale * fn,
+                        width=0.006,
+                        head_width=0.03,
+                        head_length=0.03,
+                        length_includes_head=True,
+                        color=GRF_COLOUR,
+                        zorder=6,
+                    )
+                )
+        self.hip.set_data([d["hip"][r, 0]], [d["hip"][r, 1]])
+        self.ring.set_data([d["knee_f"][r, 0, 0]], [d["knee_f"][r, 0, 1]])
+        xc = d["hip"][r, 0]
+        self.ax.set_xlim(xc - self.half_width, xc + self.half_width)
+        t_sample = self.t[self.idx[i]]
+        ended = t_now > self.t[-1] + 1e-9
+        end = " (end of the walk)" if ended else ""
+        self.time_text.set_text(f"t = {t_sample:.2f} s{end}\nslope frame: ground drawn level")
+        k = self.k
+        self.in_tibia.set_data(*k["tibia"][r].T)
+        if self.knee == "fourbar":
+            for n, ln in enumerate(self.in_links):
+                ln.set_data(*k["links"][r, n].T)
+            self.in_joints.set_data(*k["joints"][r].T)
+            self.in_attach.set_data(*k["pf_pt"][r].T)
+            self.in_icr.set_data([k["icr"][r, 0]], [k["icr"][r, 1]])
+        text = f"theta_k = {math.degrees(self.phi[r]):.1f} deg"
+        if self.knee == "fourbar":  # theta_k is the linkage angle phi; the leg bends more (Fig. 4)
+            text += f"\nflexion theta_f - theta_t = {math.degrees(self.flexion[r]):.1f} deg"
+        self.in_text.set_text(text)
+
+
+def _frame_times(runs: dict, fps: float, max_frames: int) -> np.ndarray:
+    """Animation times [s] from the earliest start to the latest end of ``runs``: 1 / fps apart, or
+    evenly spread over at most ``max_frames`` frames when the walk is longer than that."""
+    t0 = min(float(np.asarray(traj["t"])[0]) for traj, _ in runs.values())
+    t1 = max(float(np.asarray(traj["t"])[-1]) for traj, _ in runs.values())
+    n = int(np.floor((t1 - t0) * fps + 1e-9)) + 1
+    if n <= max_frames:
+        return t0 + np.arange(n) / fps
+    return np.linspace(t0, t1, max_frames)
+
+
+def _gif_palette():
+    """The GIF palette: a grey ramp and every drawn colour blended with white (antialiased edges)."""
+    from matplotlib.colors import to_rgb
+
+    colours = [*KNEE_COLOURS.values(), GRF_COLOUR, *(c for _, c, _ in _LINK_STYLE.values())]
+    rgb = [(g, g, g) for g in np.linspace(0.0, 1.0, GIF_GREYS)]
+    for c in dict.fromkeys(colours):
+        rgb += [tuple(a + (1.0 - a) * w for a in to_rgb(c)) for w in (0.0, 0.25, 0.5, 0.75, 0.9)]
+    return (np.round(np.asarray(rgb) * 255).astype(np.uint8)).reshape(-1).tolist()
+
+
+def _write_gif(fig: Figure, draw, n_frames: int, path, frame_ms: int, dpi: int) -> Path:
+    """Render ``draw(i)`` for every frame and write the frames as a looping GIF with one fixed palette.
+
+    Every frame is mapped onto :func:`_gif_palette` without dithering, which keeps the line drawings'
+    flat areas flat (small files) and the thin coloured links their colour.
+    """
+    from PIL import Image
+
+    fig.set_dpi(dpi)
+    canvas = fig.canvas
+    palette = Image.new("P", (1, 1))
+    palette.putpalette(_gif_palette())
+
+    def render(i):
+        draw(i)
+        canvas.draw()
+        rgb = Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3])
+        return rgb.quantize(palette=palette, dither=Image.Dither.NONE)
+
+    frames = [render(i) for i in range(n_frames)]
+    path = Path(path)
+    frames[0].save(
+        path, format="GIF", save_all=True, append_images=frames[1:], duration=frame_ms, loop=0, optimize=False
+    )
+    return path
+
+
+def walks_animation(
+    runs: dict,
+    path,
+    fps: int = GIF_FPS,
+    panel_size=GIF_FIGSIZE,
+    dpi: int = GIF_DPI,
+    max_frames: int = GIF_MAX_FRAMES,
+) -> Path:
+    """Write one animated GIF of several walks side by side (slope frame: the ground drawn level), real time.
+
+    Each walker gets a panel (``panel_size`` at ``dpi``: 640 x 480 px by default) with the camera
+    following its hip and, in an inset, the knee of leg 1 in the femur frame: the four-bar's links
+    b1..b4, its joints and ICR (as in paper Fig. 3), or the pin joint, with the kneecap angle theta_k.
+    The main view draws the ground with ticks every 10 cm, femur and tibia of both legs (leg 1 dark,
+    leg 2 light; four-bar: femur hip -> K_f, the links, tibia K_t -> ankle), the feet, the hip mass,
+    the ground force (F_t, F_n) of each loaded foot as an arrow at its contact point
+    (``GRF_ARROW_M_PER_N``) and a ring on the knee the inset shows. A walk that ends (falls) before
+    the others holds its last sample.
+
+    Args:
+        runs: ``{knee: (traj, params)}`` (as :func:`fig5_phase`), ``traj`` a mapping of trajectory
+            arrays (t, q, grf, contact_pos), cut at the end of the last good sample; panels in the
+            mapping's order.
+        path: output ``.gif`` path (the caller handles atomic renames; written as GIF whatever its suffix).
+        fps: frames per second; panel_size [in], dpi: the size of one panel.
+        max_frames: a walk longer than this many frames is shown in this many (a lower frame rate).
+    Returns:
+        ``path``.
+    """
+    if not runs:
+        raise ValueError("walks_animation needs at least one run")
+    times = _frame_times(runs, fps, max_frames)
+    frame_ms = round(1000 * (times[1] - times[0])) if len(times) > 1 else round(1000 / fps)
+    n = len(runs)
+    fig = Figure(figsize=(panel_size[0] * n, panel_size[1]), dpi=dpi, facecolor="white")
+    FigureCanvasAgg(fig)
+    panels = [
+        _WalkPanel(fig, (k / n, 0.0, 1.0 / n, 1.0), traj, p, knee, times)
+        for k, (knee, (traj, p)) in enumerate(runs.items())
+    ]
+    for k in range(1, n):
+        fig.add_artist(Line2D([k / n, k / n], [0.03, 0.97], color="0.8", lw=1.0, transform=fig.transFigure))
+
+    def draw(i):
+        for panel in panels:
+            panel.draw(i, float(times[i]))
+
+    return _write_gif(fig, draw, len(times), path, frame_ms, dpi)
+
+
 def walk_animation(
     traj, p: WalkerParams, knee: str, path, fps: int = GIF_FPS, figsize=GIF_FIGSIZE, dpi: int = GIF_DPI
 ) -> Path:
-    """Write an animated GIF of a walk (slope frame: the ground drawn horizontal), real time.
-
-    Frames are the samples nearest to multiples of 1 / fps. Drawn: the ground line with ticks every
-    10 cm, femur and tibia of both legs (leg 1 dark, leg 2 light; pin: hip-knee-ankle; four-bar: femur
-    hip -> K_f, the links b1..b4, tibia K_t -> ankle), the feet, the hip mass and the ground force
-    (F_t, F_n) of each loaded foot as an arrow at its contact point (``GRF_ARROW_M_PER_N``).
+    """Write an animated GIF of one walk: :func:`walks_animation` with a single panel.
 
     Args:
         traj: mapping of trajectory arrays (t, q, grf, contact_pos).
         p: parameters.
         knee: ``"pin"`` or ``"fourbar"``.
-        path: output ``.gif`` path (written by ``PillowWriter``; the caller handles atomic renames).
-        fps: frames per second; figsize [in], dpi: the frame size.
+        path: output ``.gif`` path (the caller handles atomic renames).
+        fps: frames per second; figsize [in], dpi: the frame size (640 x 480 px by default).
     Returns:
         ``path``.
     """
-    from matplotlib.animation import FuncAnimation, PillowWriter
-
-    t = np.asarray(traj["t"])
-    n_frames = max(1, int(np.floor((t[-1] - t[0]) * fps)) + 1)
-    idx = np.unique(np.searchsorted(t, t[0] + np.arange(n_frames) / fps).clip(0, len(t) - 1))
-    q = np.asarray(traj["q"])[idx]
-    grf = np.asarray(traj["grf"])[idx]
-    cpos = np.asarray(traj["contact_pos"])[idx]
-    d = jax.tree_util.tree_map(np.asarray, walker_drawing(q, p, knee))
-
-    fig = new_figure(figsize)
-    fig.set_layout_engine(None)
-    ax = fig.add_axes((0.02, 0.02, 0.96, 0.86))
-    ax.set_aspect("equal")
-    ax.set_axis_off()
-    leg_h = float(p.L_f + p.L_t)
-    ax.set_ylim(-0.12, 1.25 * leg_h)
-    x_lo, x_hi = float(np.min(d["hip"][:, 0])) - 1.5, float(np.max(d["hip"][:, 0])) + 1.5
-    ax.plot([x_lo, x_hi], [0.0, 0.0], color="0.3", lw=1.2)
-    ticks = np.arange(np.floor(x_lo * 10) / 10, x_hi, 0.1)
-    ax.plot(np.repeat(ticks, 3), np.tile([0.0, -0.025, np.nan], len(ticks)), color="0.5", lw=0.6)
-    slope_deg = math.degrees(float(p.slope))
-    ax.set_title(
-        f"{KNEE_LABELS[knee]}, slope {slope_deg:g} deg\n(slope frame: ground drawn level)", fontsize=7
-    )
-    colours = ("0.15", "0.6")  # leg 1, leg 2
-    artists = []
-
-    def line(**kw):
-        (ln,) = ax.plot([], [], solid_capstyle="round", **kw)
-        artists.append(ln)
-        return ln
-
-    femur = [line(color=c, lw=3.0) for c in colours]
-    tibia = [line(color=c, lw=2.2) for c in colours]
-    foot = [line(color=c, lw=1.2) for c in colours]
-    links = [[line(color=_LINK_STYLE[k][1], lw=1.0) for k in _LINK_STYLE] for _ in range(2)]
-    (hip,) = ax.plot([], [], "o", color="k", ms=5, zorder=5)
-    arrows = []
-    time_text = ax.text(0.02, 0.95, "", transform=ax.transAxes, fontsize=7, va="top")
-
-    def draw(i):
-        for a in arrows:
-            a.remove()
-        arrows.clear()
-        for j in range(2):
-            femur[j].set_data(*np.array([d["hip"][i], d["knee_f"][i, j]]).T)
-            tibia[j].set_data(*np.array([d["knee_t"][i, j], d["ankle"][i, j]]).T)
-            foot[j].set_data(*d["foot"][i, j].T)
-            if knee == "fourbar":
-                for k, ln in enumerate(links[j]):
-                    ln.set_data(*d["links"][i, j, k].T)
-            ft, fn = grf[i, j]
-            if fn > GRF_DRAW_THRESHOLD:
-                arrows.append(
-                    ax.arrow(
-                        *cpos[i, j],
-                        GRF_ARROW_M_PER_N * ft,
-                        GRF_ARROW_M_PER_N * fn,
-                        width=0.006,
-                        head_width=0.03,
-                        head_length=0.03,
-                        length_includes_head=True,
-                        color="tab:green",
-                        zorder=6,
-                    )
-                )
-        hip.set_data([d["hip"][i, 0]], [d["hip"][i, 1]])
-        xc = d["hip"][i, 0]
-        ax.set_xlim(xc - GIF_VIEW_HALF_WIDTH, xc + GIF_VIEW_HALF_WIDTH)
-        time_text.set_text(f"t = {t[idx[i]]:.2f} s")
-        return [*artists, hip, time_text, *arrows]
-
-    anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
-    path = Path(path)
-    anim.save(path, writer=PillowWriter(fps=fps), dpi=dpi)
-    return path
+    return walks_animation({knee: (traj, p)}, path, fps=fps, panel_size=figsize, dpi=dpi)
