@@ -1,4 +1,5 @@
-"""Figures of the four-bar knee (paper Figs. 3 and 4) and the numbers behind them.
+"""Figures: the four-bar knee (paper Figs. 3 and 4) and the numbers behind them, the walking figures
+(Figs. 5 and 6) and the walk animations (GIFs, several walkers side by side, the knee in an inset).
 
 Matplotlib is used through its object-oriented API on an Agg canvas (``Figure`` + ``FigureCanvasAgg``),
 so no display is needed and pyplot's global state and backend are left alone.

@@ -1,4 +1,4 @@
-"""The numbers behind paper Fig. 4 and the figure builders of jaxwalk.plots."""
+"""The numbers behind paper Fig. 4, the figure builders of jaxwalk.plots and the walk animation."""
 
 import math
 
