@@ -1,15 +1,19 @@
 """Command line interface: ``jaxwalk <command> ...`` (also ``python -m jaxwalk``).
 
 Each subcommand is registered by one small ``_add_<name>(subparsers)`` function that builds its parser
-and binds its handler with ``set_defaults(func=...)``; :data:`SUBCOMMANDS` lists them. To add a
-command, write ``_add_walk`` (say) and append it there.
+(``cli_common.add_command``: an example in its ``--help``) and binds its handler with
+``set_defaults(func=...)``; :data:`SUBCOMMANDS` lists them. To add a command, write ``_add_walk``
+(say) and append it there. The walker options (``--set``, ``--param``, ``--kneecap``), the up-front
+checks and the one-line errors are :mod:`jaxwalk.cli_common`'s; what the commands compute lives in
+library modules (``runner``, ``summaries``, ``io``, ``sweep``, ``reproduce``), none of which imports
+a ``cli*`` module.
 
 Commands:
     knee    paper Figs. 3 and 4 for the Table I knee, and the d theta_k / d theta_t table
     params  the dimensional parameter set, with units
     walk    simulate the walkers on a slope: progress, per-step table, paper Figs. 5 and 6, GIFs, npz
     gait    the periodic gait: fixed point, Floquet multipliers, energy identity, descriptors
-    reproduce  paper Figs. 3-8 and REPORT.md, claim by claim (``--quick`` for CI)
+    reproduce  paper Figs. 3-8 and REPORT.md, claim by claim (``--quick`` for CI; jaxwalk.cli_reproduce)
     sweep   many walkers at once (vmap, sharding, resumable results; TOML or flags)
     optimize  gradient-based design of the four-bar (the ``optimize`` package; also python -m optimize)
 """
@@ -20,35 +24,28 @@ import argparse
 import dataclasses
 import json
 import math
-import os
 import re
-import subprocess
 import sys
-import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 
+from jaxwalk import cli_common as cc
 from jaxwalk import fourbar, presets
+from jaxwalk.io import atomic, enable_compilation_cache, git_revision
 from jaxwalk.params import WalkerParams
+from jaxwalk.runner import OUT_DT as WALK_OUT_DT
+from jaxwalk.runner import cut_at_fall, simulate_chunked
+from jaxwalk.summaries import step_table
+
+__all__ = ["build_parser", "main", "params_table", "simulate_chunked", "step_table"]
 
 # theta_k values of the rate table [deg]; all on the paper-procedure grid (1 deg)
 RATE_TABLE_THETA_K_DEG = (-10.0, -1.0, 0.0, 1.0, 10.0, 30.0, 60.0, 90.0)
 FIG3_NAME = "fig3_fourbar.png"
 FIG4_NAME = "fig4_dthetak_dthetat.png"
-
-
-def _param_set_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--set",
-        dest="param_set",
-        choices=sorted(presets.LAB_FACTORS),
-        default="A",
-        help="the lab's parameter set (A: scaled to 6 kg, 0.6 m, the default; B: the built robot)",
-    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -57,24 +54,29 @@ def _param_set_option(parser: argparse.ArgumentParser) -> None:
 
 
 def _add_knee(subparsers) -> None:
-    parser = subparsers.add_parser(
+    parser = cc.add_command(
+        subparsers,
         "knee",
         help="four-bar knee figures (paper Figs. 3, 4) and the d theta_k / d theta_t table",
         description="Draw the Table I four-bar knee (paper Fig. 3) and |d theta_k / d theta_t| "
         "(paper Fig. 4), and print the rate at full extension by autodiff, in closed form and by the "
         "paper's finite-difference procedure.",
+        examples=("jaxwalk knee --set B --out out/knee_B",),
     )
     parser.add_argument("--out", type=Path, default=Path("out/knee"), help="output folder (out/knee)")
-    _param_set_option(parser)
+    cc.add_set_option(parser)
     parser.set_defaults(func=_run_knee)
 
 
 def _run_knee(args: argparse.Namespace) -> int:
+    try:
+        out = cc.make_out_dir(args.out)
+    except cc.BadInput as e:
+        return cc.fail("knee", str(e))
     # plots pulls in matplotlib: imported here so that other commands (and --help) stay light
     from jaxwalk import plots
 
     p = presets.from_lab_factors(args.param_set)
-    out = Path(args.out)
     fig3 = plots.save(plots.fig3_fourbar(p), out / FIG3_NAME)
     fig4 = plots.save(plots.fig4_dthetak_dthetat(p), out / FIG4_NAME)
 
@@ -128,13 +130,16 @@ def _run_knee(args: argparse.Namespace) -> int:
 
 
 def _add_params(subparsers) -> None:
-    parser = subparsers.add_parser(
+    parser = cc.add_command(
+        subparsers,
         "params",
         help="print the dimensional parameter set with units",
         description="Print every WalkerParams field of a built-in set (presets.from_lab_factors), "
-        "with its unit and meaning.",
+        "with its unit and meaning: the names that --param NAME=VALUE of walk, gait, reproduce and "
+        "sweep take.",
+        examples=("jaxwalk params --set B",),
     )
-    _param_set_option(parser)
+    cc.add_set_option(parser)
     parser.set_defaults(func=_run_params)
 
 
@@ -191,20 +196,24 @@ def _run_params(args: argparse.Namespace) -> int:
 
 WALK_KNEES = ("pin", "fourbar")
 WALK_SECONDS_PER_STEP = 0.8  # horizon per requested step [s]; the default gait's period is ~0.74 s
-WALK_CHUNK_S = 1.0  # longest host-side chunk [s]: one progress update each
-WALK_OUT_DT = 0.005  # output interval [s]: 200 samples/s for the plots, the GIF and step timing
 FIG5_NAME = "fig5_phase.png"
 FIG6_NAME = "fig6_knee.png"
+_SLOPE_FLAG = "set the slope with --slope [deg]"
 
 
 def _add_walk(subparsers) -> None:
-    parser = subparsers.add_parser(
+    parser = cc.add_command(
+        subparsers,
         "walk",
         help="simulate the walkers: per-step table, paper Figs. 5 and 6, GIFs and trajectories",
-        description="Simulate the default walker (set A) from a near-gait state after heel strike, with "
+        description="Simulate a walker (default: set A) from a near-gait state after heel strike, with "
         "a pin (JK) and/or a four-bar (4B) knee, on a slope. Prints a per-step table and writes paper "
         "Figs. 5 and 6, an animated GIF and the trajectory (npz + json) of each knee into --out. "
         "A walker that falls is a result (exit status 0); bad input exits with status 2.",
+        examples=(
+            "jaxwalk walk --knee pin --steps 10 --out out/walk_pin",
+            "jaxwalk walk --set B --slope -0.8 --param k_knee=150 --param theta_bf_deg=20 --kneecap paper",
+        ),
     )
     parser.add_argument("--knee", choices=(*WALK_KNEES, "both"), default="both", help="knee(s) (both)")
     parser.add_argument(
@@ -216,189 +225,10 @@ def _add_walk(subparsers) -> None:
     parser.add_argument("--out", type=Path, default=Path("out/walk"), help="output folder (out/walk)")
     parser.add_argument("--dt", type=float, default=None, help="time step [s] (the parameter set's, 1e-4)")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIFs")
+    cc.add_walker_options(parser)
     # hidden: a horizon in seconds instead of steps (tests)
     parser.add_argument("--t-final", type=float, default=None, help=argparse.SUPPRESS)
     parser.set_defaults(func=_run_walk)
-
-
-def _error(msg: str) -> int:
-    print(f"jaxwalk walk: error: {msg}", file=sys.stderr)
-    return 2
-
-
-@contextmanager
-def _atomic(path: Path) -> Iterator[Path]:
-    """A temporary name next to ``path`` (same suffix) that is renamed onto ``path`` on success."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _enable_compilation_cache() -> None:
-    """Use JAX's persistent compilation cache (four-bar programs take 1-10 min to compile) unless one is set.
-
-    Off switch: JAXWALK_NO_CACHE=1. Location: JAX_COMPILATION_CACHE_DIR, else ~/.cache/jaxwalk/jax.
-    Set when a command runs (walk, gait, sweep, reproduce, optimize), not on import.
-    """
-    import jax
-
-    if os.environ.get("JAXWALK_NO_CACHE") or jax.config.jax_compilation_cache_dir:
-        return
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    jax.config.update("jax_compilation_cache_dir", str(base / "jaxwalk" / "jax"))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-
-
-def _git_revision() -> str | None:
-    try:
-        run = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            timeout=5,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return run.stdout.strip() or None if run.returncode == 0 else None
-
-
-def _progress(label: str, t_done: float, t_final: float, eta_s: float | None, stream, note: str = "") -> None:
-    frac = min(1.0, t_done / t_final)
-    eta = "ETA ?" if eta_s is None else f"ETA {eta_s:.0f} s"
-    line = f"[{label}] {t_done:.1f}/{t_final:.1f} s  {100 * frac:3.0f}%  {note or eta}"
-    if stream.isatty():
-        print(f"\r{line}   ", end="", file=stream, flush=True)
-    else:
-        print(line, file=stream, flush=True)
-
-
-def simulate_chunked(params, state0, config, t_final: float, label: str, stream=None) -> dict:
-    """Simulate ``t_final`` seconds in equal host-side chunks of at most WALK_CHUNK_S, with progress.
-
-    Every chunk has the same length, so :func:`jaxwalk.simulate.simulate` compiles on the first one
-    only; each later chunk continues from the previous ``traj.final`` and its first sample (the
-    previous chunk's last) is dropped. Stops after a chunk in which a fatal status bit was set (the
-    state is frozen from then on).
-
-    Returns:
-        dict of numpy arrays, one per :class:`~jaxwalk.simulate.Trajectory` field except ``final``.
-    """
-    from jaxwalk.simulate import FATAL, Trajectory, simulate
-
-    stream = sys.stderr if stream is None else stream
-    n_chunks = max(1, math.ceil(round(t_final / WALK_CHUNK_S, 9)))
-    chunk_s = t_final / n_chunks
-    names = [f.name for f in dataclasses.fields(Trajectory) if f.name != "final"]
-    parts: list[dict] = []
-    state, times = state0, []
-    _progress(label, 0.0, t_final, None, stream)
-    for k in range(n_chunks):
-        start = time.perf_counter()
-        traj = simulate(params, state, config, t_final=chunk_s, out_dt=WALK_OUT_DT, check=(k == 0))
-        part = {n: np.asarray(getattr(traj, n)) for n in names}  # blocks until computed
-        times.append(time.perf_counter() - start)
-        parts.append(part if k == 0 else {n: v[1:] for n, v in part.items()})
-        state = traj.final
-        fell = bool(int(part["status"][-1]) & FATAL)
-        done = float(part["t"][-1] - parts[0]["t"][0])
-        # the first chunk includes the compilation: no estimate until a later chunk has been timed
-        left = n_chunks - k - 1
-        eta = 0.0 if left == 0 else float(np.mean(times[1:])) * left if len(times) > 1 else None
-        note = f"ETA ? (first chunk incl. compilation: {times[0]:.0f} s)" if eta is None else ""
-        _progress(label, done, t_final, eta, stream, "stopped: the walker fell" if fell else note)
-        if fell:
-            break
-    if stream.isatty():
-        print(file=stream)
-    return {n: np.concatenate([p[n] for p in parts]) for n in names}
-
-
-def step_table(traj: dict, newton_tol: float = 1e-6) -> dict:
-    """Per-step summary of a walk: steps between consecutive heel strikes, and the fall if any.
-
-    The initial state is right after a heel strike, so the first step starts at t = 0 with the foot
-    loaded there. Steps are numbered from 1.
-
-    Args:
-        traj: dict of trajectory arrays (see :func:`simulate_chunked`).
-        newton_tol: the config's ``newton_tol``, to count the samples with an unconverged step.
-    Returns:
-        dict with ``rows`` (list of dicts: step, stance (1 or 2), t_start, period [s], length [m],
-        peak_grf [N], status), ``steps_walked`` (complete steps before any fall), ``fell`` (bool),
-        ``fell_at_step``, ``fall_time`` [s], ``fall_status`` (text) and ``status`` (one-line text).
-    """
-    from jaxwalk import events
-    from jaxwalk.simulate import FATAL, describe_status
-
-    t, status = traj["t"], traj["status"].astype(int)
-    fn0, fmax, cpos = traj["grf"][0, :, 1], traj["grf_max"], traj["contact_pos"]
-    fatal = (status & FATAL) != 0
-    i_fall = int(np.argmax(fatal)) if fatal.any() else None
-    t_end = t[-1] if i_fall is None else t[i_fall]
-    times, feet_ = events.heel_strikes(SimpleNamespace(**traj))
-    keep = times <= t_end
-    starts, foot = [float(x) for x in times[keep]], [int(x) for x in feet_[keep]]
-    if np.max(fn0) > events.CONTACT_THRESHOLD:
-        starts, foot = [float(t[0]), *starts], [int(np.argmax(fn0)), *foot]
-
-    def x_contact(f, ts):
-        return float(np.interp(ts, t, cpos[:, f, 0]))
-
-    def peak(f, a, b):
-        sel = (t > a) & (t <= b)
-        return float(np.max(fmax[sel, f])) if sel.any() else float("nan")
-
-    rows = []
-    for i in range(len(starts) - 1):
-        a, b = starts[i], starts[i + 1]
-        rows.append(
-            dict(
-                step=i + 1,
-                stance=foot[i] + 1,
-                t_start=a,
-                period=b - a,
-                length=x_contact(foot[i + 1], b) - x_contact(foot[i], a),
-                peak_grf=peak(foot[i], a, b),
-                status="walking" if foot[i + 1] != foot[i] else "walking (same foot struck again)",
-            )
-        )
-    steps_walked = len(rows)
-    out = dict(rows=rows, steps_walked=steps_walked, fell=i_fall is not None)
-    if i_fall is not None:
-        k = steps_walked + 1
-        text = describe_status(status[i_fall] & FATAL)
-        a = starts[-1] if starts else float(t[0])
-        f = foot[-1] if foot else 0
-        rows.append(
-            dict(
-                step=k,
-                stance=f + 1,
-                t_start=a,
-                period=None,
-                length=None,
-                peak_grf=peak(f, a, t[i_fall]),
-                status=f"fell at step {k}: {text}",
-            )
-        )
-        out.update(fell_at_step=k, fall_time=float(t[i_fall]), fall_status=text)
-        out["status"] = f"fell at step {k} ({text}, t = {float(t[i_fall]):.3f} s)"
-    elif status[-1] == 0:
-        out["status"] = "ok"
-    else:
-        flagged = status != 0
-        n_bad = int(np.sum(traj["newton_err"] > newton_tol))
-        out["status"] = (
-            f"ok with warnings: {describe_status(status[-1])} at {n_bad} samples (first at t = "
-            f"{float(t[np.argmax(flagged)]):.3f} s, largest relative Newton update "
-            f"{float(np.max(traj['newton_err'])):.1e})"
-        )
-    return out
 
 
 def _print_step_table(knee: str, summary: dict) -> None:
@@ -420,36 +250,42 @@ def _print_step_table(knee: str, summary: dict) -> None:
         print(f"{knee}: walked {summary['steps_walked']} steps, status {summary['status']}")
 
 
+def _walk_setups(args: argparse.Namespace) -> tuple[float, dict]:
+    """(horizon [s], knee -> (validated params, config)); ``cli_common.BadInput`` on bad flags."""
+    cc.check_at_least(args.steps, 1, "--steps")
+    t_final = args.steps * WALK_SECONDS_PER_STEP if args.t_final is None else args.t_final
+    cc.check_positive(t_final, "--t-final", "s")
+    if args.dt is not None and not (math.isfinite(args.dt) and 0 < args.dt <= WALK_OUT_DT):
+        raise cc.BadInput(f"--dt must be in (0, {WALK_OUT_DT}] s, got {args.dt}")
+    p, blame = cc.walker_params(args, args.slope, forbid={"slope": _SLOPE_FLAG})
+    blame["slope"] = f"--slope {args.slope:g}"
+    if args.dt is not None:
+        p = p.replace(dt=args.dt)
+        blame["dt"] = f"--dt {args.dt:g}"
+    if not 0 < float(p.dt) <= WALK_OUT_DT:
+        raise cc.BadInput(f"{blame.get('dt', '--set')}: the time step must be in (0, {WALK_OUT_DT}] s")
+    knees = WALK_KNEES if args.knee == "both" else (args.knee,)
+    setups = {}
+    for knee in knees:
+        config = cc.walker_config(args, knee)
+        setups[knee] = (cc.check_walker(p, config, blame), config)
+    return t_final, setups
+
+
 def _run_walk(args: argparse.Namespace) -> int:
     import jaxwalk
     from jaxwalk import initial
-    from jaxwalk.params import WalkerConfig
-    from jaxwalk.validate import validate
 
-    knees = WALK_KNEES if args.knee == "both" else (args.knee,)
-    if args.steps < 1:
-        return _error(f"--steps must be at least 1, got {args.steps}")
-    t_final = args.steps * WALK_SECONDS_PER_STEP if args.t_final is None else args.t_final
-    if not (math.isfinite(t_final) and t_final > 0):
-        return _error(f"the horizon must be positive, got {t_final} s")
-    if args.dt is not None and not (math.isfinite(args.dt) and 0 < args.dt <= WALK_OUT_DT):
-        return _error(f"--dt must be in (0, {WALK_OUT_DT}] s, got {args.dt}")
-    setups = {}
     try:
-        for knee in knees:
-            p = presets.default_params(args.slope)
-            if args.dt is not None:
-                p = p.replace(dt=args.dt)
-            config = WalkerConfig(knee=knee)
-            setups[knee] = (validate(p, config), config)
-    except ValueError as e:
-        return _error(str(e))
+        t_final, setups = _walk_setups(args)
+        out = cc.make_out_dir(args.out)
+    except cc.BadInput as e:
+        return cc.fail("walk", str(e))
 
-    _enable_compilation_cache()
+    enable_compilation_cache()
     # plots pulls in matplotlib: imported here so that other commands (and --help) stay light
     from jaxwalk import events, plots
 
-    out = Path(args.out)
     written, runs, strikes = [], {}, {}
     for knee, (p, config) in setups.items():
         traj = simulate_chunked(p, initial.initial_state(p, knee), config, t_final, knee)
@@ -458,7 +294,7 @@ def _run_walk(args: argparse.Namespace) -> int:
         runs[knee] = (traj, p)
         strikes[knee] = events.heel_strikes(SimpleNamespace(**traj))
 
-        with _atomic(out / f"traj_{knee}.npz") as tmp, open(tmp, "wb") as f:
+        with atomic(out / f"traj_{knee}.npz") as tmp, open(tmp, "wb") as f:
             np.savez(f, **traj)
         written.append(out / f"traj_{knee}.npz")
         meta = dict(
@@ -467,42 +303,34 @@ def _run_walk(args: argparse.Namespace) -> int:
             dt=float(p.dt),
             t_final=t_final,
             out_dt=WALK_OUT_DT,
+            param_set=args.param_set,
+            param=list(args.param),
+            kneecap_pull=config.kneecap_pull,
             jaxwalk_version=jaxwalk.__version__,
-            git_revision=_git_revision(),
+            git_revision=git_revision(),
             params=p.to_dict(),
             steps=summary["rows"],
             steps_walked=summary["steps_walked"],
             fell=summary["fell"],
             status=summary["status"],
         )
-        with _atomic(out / f"traj_{knee}.json") as tmp:
+        with atomic(out / f"traj_{knee}.json") as tmp:
             tmp.write_text(json.dumps(meta, indent=1) + "\n")
         written.append(out / f"traj_{knee}.json")
         if not args.no_gif:
-            with _atomic(out / f"walk_{knee}.gif") as tmp:
-                plots.walk_animation(_cut_at_fall(traj), p, knee, tmp)
+            with atomic(out / f"walk_{knee}.gif") as tmp:
+                plots.walk_animation(cut_at_fall(traj), p, knee, tmp)
             written.append(out / f"walk_{knee}.gif")
         print()
 
-    cut = {k: (_cut_at_fall(traj), p) for k, (traj, p) in runs.items()}
+    cut = {k: (cut_at_fall(traj), p) for k, (traj, p) in runs.items()}
     for name, fig in ((FIG5_NAME, plots.fig5_phase(cut)), (FIG6_NAME, plots.fig6_knee(cut, strikes))):
-        with _atomic(out / name) as tmp:
+        with atomic(out / name) as tmp:
             plots.save(fig, tmp)
         written.append(out / name)
     for path in written:
         print(f"wrote {path}")
     return 0
-
-
-def _cut_at_fall(traj: dict) -> dict:
-    """The samples up to and including the first one with a fatal status bit (the rest is frozen)."""
-    from jaxwalk.simulate import FATAL
-
-    fatal = (traj["status"].astype(int) & FATAL) != 0
-    if not fatal.any():
-        return traj
-    n = int(np.argmax(fatal)) + 1
-    return {k: v[:n] for k, v in traj.items()}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -516,7 +344,7 @@ def _add_gait(subparsers) -> None:
 
 
 def _add_reproduce(subparsers) -> None:
-    from jaxwalk.reproduce import add_reproduce
+    from jaxwalk.cli_reproduce import add_reproduce
 
     add_reproduce(subparsers)
 
@@ -552,8 +380,10 @@ SUBCOMMANDS: list[Callable] = [
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every registered subcommand."""
-    parser = argparse.ArgumentParser(
-        prog="jaxwalk", description="Differentiable passive biped walkers with pin or four-bar knees."
+    parser = cc.Parser(
+        prog="jaxwalk",
+        description="Differentiable passive biped walkers with pin or four-bar knees. "
+        "Each command's --help shows an example; bad input exits with status 2 and a one-line message.",
     )
     subparsers = parser.add_subparsers(dest="command", required=True)
     for add in SUBCOMMANDS:

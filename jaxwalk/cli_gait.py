@@ -4,60 +4,37 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
+from jaxwalk import cli_common as cc
+from jaxwalk.summaries import gait_summary
 
-from jaxwalk import presets
-
+__all__ = ["add_gait", "gait_summary", "print_summary", "run_gait"]
 GAIT_KNEES = ("pin", "fourbar")
 
 
 def add_gait(subparsers) -> None:
     """Register ``jaxwalk gait``."""
-    parser = subparsers.add_parser(
+    parser = cc.add_command(
+        subparsers,
         "gait",
         help="periodic gait (limit cycle) of a walker: fixed point, Floquet multipliers, descriptors",
-        description="Find the periodic gait of the default walker (set A) on a slope by Newton on the "
+        description="Find the periodic gait of a walker (default: set A) on a slope by Newton on the "
         "touchdown step map (residual <= 1e-11), print the fixed point, the Floquet multipliers, the "
         "energy identity (COT = sin|slope|) and the gait descriptors over two simulated steps, and "
         "write gait_<knee>.json into --out. Exit status 1 if Newton did not converge, 2 on bad input.",
+        examples=(
+            "jaxwalk gait --knee pin --slope -0.8",
+            "jaxwalk gait --knee both --set B --param c_knee=8 --kneecap paper --out out/gait_B",
+        ),
     )
     parser.add_argument("--knee", choices=(*GAIT_KNEES, "both"), default="pin", help="knee(s) (pin)")
     parser.add_argument("--slope", type=float, default=-1.0, help="slope [deg], negative = downhill (-1)")
-    parser.add_argument("--set", dest="param_set", choices=sorted(presets.LAB_FACTORS), default="A")
     parser.add_argument("--out", type=Path, default=Path("out/gait"), help="output folder (out/gait)")
+    cc.add_walker_options(parser)
     parser.set_defaults(func=run_gait)
-
-
-def gait_summary(gait, p, config, with_descriptors: bool = True) -> dict:
-    """Host-side dict of a :class:`~jaxwalk.periodic.PeriodicGait` (JSON-ready)."""
-    from jaxwalk.periodic import X_NAMES, gait_descriptors
-
-    lam = np.asarray(gait.multipliers)
-    out = dict(
-        knee=config.knee,
-        slope_deg=math.degrees(float(p.slope)),
-        converged=bool(gait.converged),
-        residual=float(gait.residual),
-        x={n: float(v) for n, v in zip(X_NAMES, np.asarray(gait.x), strict=True)},
-        multipliers=[[float(z.real), float(z.imag)] for z in lam],
-        multiplier_abs=[float(abs(z)) for z in lam],
-        spectral_radius=float(np.max(np.abs(lam))),
-        stability=gait.stability(),
-        period=float(gait.period),
-        step_length=float(gait.advance),
-        speed=float(gait.speed),
-        dissipated=float(gait.dissipated),
-        cot=float(gait.cot),
-        sin_slope=abs(math.sin(float(p.slope))),
-    )
-    if with_descriptors and out["converged"]:
-        out["descriptors"] = gait_descriptors(gait, p, config)
-    return out
 
 
 def print_summary(s: dict, stream=None) -> None:
@@ -98,19 +75,25 @@ def print_summary(s: dict, stream=None) -> None:
 
 def run_gait(args: argparse.Namespace) -> int:
     """Handler of ``jaxwalk gait``."""
-    from jaxwalk.cli import _atomic, _enable_compilation_cache, _error, _git_revision
-    from jaxwalk.params import WalkerConfig
-    from jaxwalk.periodic import SETTLE_S, solve
+    from jaxwalk.io import atomic, enable_compilation_cache, git_revision
 
-    _enable_compilation_cache()
     knees = GAIT_KNEES if args.knee == "both" else (args.knee,)
     try:
-        p = presets.default_params(slope_deg=args.slope, param_set=args.param_set)
-    except ValueError as e:
-        return _error(str(e))
+        p, blame = cc.walker_params(args, args.slope, forbid={"slope": "set the slope with --slope [deg]"})
+        blame["slope"] = f"--slope {args.slope:g}"
+        setups = {}
+        for knee in knees:
+            cfg = cc.walker_config(args, knee)
+            setups[knee] = (cc.check_walker(p, cfg, blame), cfg)
+        out = cc.make_out_dir(args.out)
+    except cc.BadInput as e:
+        return cc.fail("gait", str(e))
+
+    from jaxwalk.periodic import SETTLE_S, solve
+
+    enable_compilation_cache()
     rc = 0
-    for knee in knees:
-        cfg = WalkerConfig(knee=knee)
+    for knee, (p, cfg) in setups.items():
         print(
             f"[{knee}] walking {SETTLE_S:.0f} s for a guess, then Newton on the step map "
             "(compiles once: ~2 min pin, several min four-bar) ...",
@@ -120,14 +103,19 @@ def run_gait(args: argparse.Namespace) -> int:
         start = time.perf_counter()
         try:
             gait = solve(p, cfg)
-        except ValueError as e:
-            return _error(str(e))
+        except ValueError as e:  # no guess: the walker fell while walking for it
+            return cc.fail("gait", f"{knee} knee: {cc.status_words(str(e))}")
         s = gait_summary(gait, p, cfg)
-        s.update(wall_s=time.perf_counter() - start, git_revision=_git_revision(), param_set=args.param_set)
+        s.update(
+            wall_s=time.perf_counter() - start,
+            git_revision=git_revision(),
+            param_set=args.param_set,
+            param=list(args.param),
+            kneecap_pull=cfg.kneecap_pull,
+        )
         print_summary(s)
-        args.out.mkdir(parents=True, exist_ok=True)
-        with _atomic(args.out / f"gait_{knee}.json") as tmp:
+        with atomic(out / f"gait_{knee}.json") as tmp:
             tmp.write_text(json.dumps(s, indent=1))
-        print(f"wrote {args.out / f'gait_{knee}.json'} ({s['wall_s']:.0f} s)")
+        print(f"wrote {out / f'gait_{knee}.json'} ({s['wall_s']:.0f} s)")
         rc = rc or (0 if s["converged"] else 1)
     return rc

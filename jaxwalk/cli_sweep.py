@@ -4,6 +4,7 @@ Register with ``add_sweep(subparsers)`` (``jaxwalk.cli.SUBCOMMANDS``). The TOML 
 optional; unknown keys are errors)::
 
     knee = "pin"                 # "pin" or "fourbar"
+    kneecap = "push-only"        # the kneecap law, "paper" or "push-only" (default: WalkerConfig's)
     param_set = "A"              # the lab's parameter set (presets.from_lab_factors)
     mode = "grid"                # "grid": cartesian product of [axes]; "list": i-th value of every axis
 
@@ -21,10 +22,12 @@ optional; unknown keys are errors)::
     out = "out/sweep"            # results folder
     chunk = 16                   # members per vmapped chunk
 
-Flags override the file: ``--knee``, ``--set``, ``--param NAME=SPEC`` (an axis; SPEC is
-``start:stop:num``, ``v1,v2,...`` or one value), ``--fixed NAME=VALUE``, ``--steps``, ``--t-final``,
-``--out``, ``--chunk``. Without a file, the flags alone describe the sweep, e.g.
-``jaxwalk sweep --knee pin --param slope_deg=-0.5:-1.5:5 --steps 10``.
+Flags override the file: ``--knee``, ``--set``, ``--kneecap`` (the walker options of every command,
+:mod:`jaxwalk.cli_common`; the file's ``kneecap = "paper"`` or ``"push-only"``), ``--param
+NAME=SPEC`` (SPEC ``start:stop:num`` or ``v1,v2,...``: a swept axis; one number: a fixed parameter,
+as on the other commands), ``--fixed NAME=VALUE`` (always fixed; ``v1,v2`` for a vector field),
+``--steps``, ``--t-final``, ``--out``, ``--chunk``. Without a file, the flags alone describe the
+sweep, e.g. ``jaxwalk sweep --knee pin --param slope_deg=-0.5:-1.5:5 --steps 10``.
 
 Writes into the results folder: the sweep's files (``jaxwalk.sweep``: meta.json, chunks/,
 results.npz), ``summary.txt`` (one row per member and the status counts) and, for a sweep with one or
@@ -36,15 +39,17 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 import tomllib
 from pathlib import Path
+
+from jaxwalk import cli_common as cc
+from jaxwalk.cli_common import parse_assignment, parse_values
 
 DEFAULT_OUT = Path("out/sweep")
 DEFAULT_CHUNK = 16
 SUMMARY_NAME = "summary.txt"
 PLOT_NAME = "sweep.png"
-_TOP_KEYS = {"knee", "param_set", "mode", "fixed", "axes", "walk", "run"}
+_TOP_KEYS = {"knee", "kneecap", "param_set", "mode", "fixed", "axes", "walk", "run"}
 _WALK_KEYS = {"steps", "t_final", "out_dt", "segment_s", "last"}
 _RUN_KEYS = {"out", "chunk"}
 PLOT_METRICS = (
@@ -57,27 +62,22 @@ PLOT_METRICS = (
 
 def add_sweep(subparsers) -> None:
     """Register ``jaxwalk sweep``."""
-    parser = subparsers.add_parser(
+    parser = cc.add_command(
+        subparsers,
         "sweep",
         help="parameter sweep (grid or list): steps walked, status and gait descriptors per member",
         description="Run a sweep of walkers over parameters and/or initial states, chunk by chunk "
         "(jax.vmap, sharded over the local devices), writing resumable results, a summary table and "
         "plots. See the module docstring of jaxwalk.cli_sweep (or examples/sweep_slopes.toml) for the "
         "TOML format.",
+        examples=(
+            "jaxwalk sweep --knee pin --param slope_deg=-0.5:-1.5:5 --param k_knee=150,190 --steps 10",
+            "jaxwalk sweep examples/sweep_slopes.toml --set B --param c_knee=8 --kneecap paper --out out/s",
+        ),
     )
     parser.add_argument("config", nargs="?", type=Path, help="TOML file describing the sweep (optional)")
     parser.add_argument("--knee", choices=("pin", "fourbar"), help="knee (TOML knee; default pin)")
-    parser.add_argument("--set", dest="param_set", choices=("A", "B"), help="parameter set (default A)")
-    parser.add_argument(
-        "--param",
-        action="append",
-        default=[],
-        metavar="NAME=SPEC",
-        help="a swept axis: start:stop:num (inclusive), v1,v2,... or one value; repeatable",
-    )
-    parser.add_argument(
-        "--fixed", action="append", default=[], metavar="NAME=VALUE", help="a fixed parameter; repeatable"
-    )
+    cc.add_walker_options(parser, sweep=True)
     parser.add_argument(
         "--list", dest="mode", action="store_const", const="list", help="list mode (not grid)"
     )
@@ -104,26 +104,6 @@ def add_sweep(subparsers) -> None:
     parser.set_defaults(func=run_sweep)
 
 
-def _error(msg: str) -> int:
-    print(f"jaxwalk sweep: error: {msg}", file=sys.stderr)
-    return 2
-
-
-def parse_values(spec: str) -> list[float]:
-    """``start:stop:num`` (inclusive linspace), ``v1,v2,...`` or one value -> a list of floats."""
-    import numpy as np
-
-    try:
-        if ":" in spec:
-            start, stop, num = spec.split(":")
-            if int(num) < 1:
-                raise ValueError
-            return np.linspace(float(start), float(stop), int(num)).tolist()
-        return [float(v) for v in spec.split(",")]
-    except ValueError:
-        raise ValueError(f"bad values {spec!r}: use start:stop:num, v1,v2,... or one number") from None
-
-
 def _toml_values(name: str, v) -> list:
     if isinstance(v, dict):
         if set(v) != {"start", "stop", "num"}:
@@ -134,13 +114,6 @@ def _toml_values(name: str, v) -> list:
     if isinstance(v, int | float):
         return [v]
     raise ValueError(f"axes.{name}: expected a list, a number or {{start, stop, num}}, got {v!r}")
-
-
-def _split_assignment(text: str, flag: str) -> tuple[str, str]:
-    name, sep, value = text.partition("=")
-    if not sep or not name.strip() or not value.strip():
-        raise ValueError(f"{flag} expects NAME=VALUE, got {text!r}")
-    return name.strip(), value.strip()
 
 
 def _unknown(keys, allowed, where: str) -> None:
@@ -155,11 +128,13 @@ def load_config(args: argparse.Namespace) -> dict:
     """The sweep description from the TOML file (if any) with the flags applied on top.
 
     Returns:
-        dict: knee, param_set, mode, fixed (name -> value), axes (name -> list), walk (Walk kwargs),
-        out (Path), chunk (int).
+        dict: knee, kneecap (None: WalkerConfig's default), param_set, mode, fixed (name -> value),
+        axes (name -> list), walk (Walk kwargs), out (Path), chunk (int).
     Raises:
         ValueError: unreadable file, unknown keys, bad values.
     """
+    from jaxwalk.sweep_spec import axis_target
+
     doc = {}
     if args.config is not None:
         try:
@@ -175,12 +150,22 @@ def load_config(args: argparse.Namespace) -> dict:
     axes = {name: _toml_values(name, v) for name, v in doc.get("axes", {}).items()}
     fixed = dict(doc.get("fixed", {}))
     for text in args.param:
-        name, value = _split_assignment(text, "--param")
-        axes[name] = parse_values(value)
+        name, value = parse_assignment(text, "--param")
+        # one number fixes a parameter (as --param does on every command); a list or range sweeps it,
+        # and so does one value of a state entry or of one entry of a vector field (no fixed form)
+        t = axis_target(name)
+        if ":" in value or "," in value or t.kind != "param" or t.index is not None:
+            axes[name] = parse_values(value)
+        else:
+            fixed[name] = cc.parse_fixed(text, "--param")[1]
     for text in args.fixed:
-        name, value = _split_assignment(text, "--fixed")
-        vals = parse_values(value)
-        fixed[name] = vals[0] if len(vals) == 1 else vals
+        name, value = cc.parse_fixed(text, "--fixed")
+        fixed[name] = value
+    cc.check_at_least(args.steps, 1, "--steps")
+    cc.check_positive(args.t_final, "--t-final", "s")
+    kneecap = getattr(args, "kneecap", None) or doc.get("kneecap")
+    if kneecap is not None and kneecap not in cc.KNEECAP_LAWS:
+        raise ValueError(f"kneecap must be one of {', '.join(map(repr, cc.KNEECAP_LAWS))}, got {kneecap!r}")
     if args.steps is not None:
         walk["steps"] = args.steps
     if args.t_final is not None:
@@ -188,15 +173,19 @@ def load_config(args: argparse.Namespace) -> dict:
     if "steps" not in walk and "t_final" not in walk:
         raise ValueError("say how long to walk: [walk] steps / t_final in the file, or --steps / --t-final")
     if not axes:
-        raise ValueError("nothing to sweep: give [axes] in the file or --param NAME=SPEC")
+        raise ValueError(
+            "nothing to sweep: give [axes] in the file or --param NAME=v1,v2,... / NAME=start:stop:num"
+        )
     mode = args.mode or doc.get("mode", "grid")
     if mode not in ("grid", "list"):
         raise ValueError(f"mode must be 'grid' or 'list', got {mode!r}")
     chunk = args.chunk if args.chunk is not None else run.get("chunk", DEFAULT_CHUNK)
     if not isinstance(chunk, int) or chunk < 1:
-        raise ValueError(f"the chunk size must be a positive integer, got {chunk!r}")
+        where = "--chunk" if args.chunk is not None else "[run] chunk"
+        raise ValueError(f"{where}: the chunk size must be a positive integer, got {chunk!r}")
     return dict(
         knee=args.knee or doc.get("knee", "pin"),
+        kneecap=kneecap,
         param_set=args.param_set or doc.get("param_set", "A"),
         mode=mode,
         fixed=fixed,
@@ -209,22 +198,14 @@ def load_config(args: argparse.Namespace) -> dict:
 
 def build_sweep(cfg: dict):
     """(SweepSpec, Walk) from :func:`load_config`'s dict (names and values checked)."""
-    import numpy as np
-
     from jaxwalk import presets, sweep
     from jaxwalk.params import WalkerConfig
 
-    config = WalkerConfig(knee=cfg["knee"])
+    kw = {} if cfg.get("kneecap") is None else dict(kneecap_pull=cc.KNEECAP_LAWS[cfg["kneecap"]])
+    config = WalkerConfig(knee=cfg["knee"], **kw)
     if cfg["param_set"] not in presets.LAB_FACTORS:
         raise ValueError(f"param_set must be one of {sorted(presets.LAB_FACTORS)}, got {cfg['param_set']!r}")
-    base = presets.from_lab_factors(cfg["param_set"])
-    changes = {}
-    for name, value in cfg["fixed"].items():
-        t = sweep.axis_target(name)
-        if t.kind != "param" or t.index is not None:
-            raise ValueError(f"fixed {name!r}: only whole WalkerParams fields can be fixed")
-        changes[t.field] = np.asarray(value, dtype=float) * t.to_si
-    base = base.replace(**changes)
+    base = sweep.fixed_params(presets.from_lab_factors(cfg["param_set"]), cfg["fixed"], what="sweep axis")
     make = sweep.SweepSpec.grid if cfg["mode"] == "grid" else sweep.SweepSpec.list
     try:
         walk = sweep.Walk(**cfg["walk"])
@@ -251,22 +232,31 @@ def split_cpu(n: int | None) -> None:
 
 def run_sweep(args: argparse.Namespace) -> int:
     """Handler of ``jaxwalk sweep``."""
-    if args.cpu_devices is not None and args.cpu_devices < 1:
-        return _error(f"--cpu-devices must be >= 1, got {args.cpu_devices}")
+    try:
+        cc.check_at_least(args.cpu_devices, 1, "--cpu-devices")
+        cc.check_at_least(args.stop_after, 0, "--stop-after")
+    except cc.BadInput as e:
+        return cc.fail("sweep", str(e))
     split_cpu(args.cpu_devices)  # before anything starts JAX's backend (the presets create arrays)
     try:
         cfg = load_config(args)
         spec, walk = build_sweep(cfg)
+        try:
+            cc.check_walker(spec.base, spec.config, {})
+        except ValueError as e:
+            raise ValueError(
+                f"the fixed parameters (--set, --param NAME=VALUE, --fixed, [fixed]): {e}"
+            ) from None
+        out = cc.make_out_dir(cfg["out"], "--out" if args.out is not None else "[run] out")
     except ValueError as e:
-        return _error(str(e))
+        return cc.fail("sweep", str(e))
 
     import jax
 
     from jaxwalk import sweep
-    from jaxwalk.cli import _atomic, _enable_compilation_cache
+    from jaxwalk.io import atomic, enable_compilation_cache
 
-    _enable_compilation_cache()
-    out = cfg["out"]
+    enable_compilation_cache()
     n_chunks = math.ceil(spec.n_members / cfg["chunk"])
     devices = jax.local_devices()
     how_long = f"{walk.horizon:g} s" if walk.steps is None else f"{walk.steps} steps (<= {walk.horizon:g} s)"
@@ -280,15 +270,15 @@ def run_sweep(args: argparse.Namespace) -> int:
             spec, walk, out, chunk_size=cfg["chunk"], overwrite=args.overwrite, stop_after=args.stop_after
         )
     except (sweep.SweepResultsError, ValueError) as e:
-        return _error(str(e))
+        return cc.fail("sweep", str(e))
     table = sweep.summary_table(res)
-    with _atomic(out / SUMMARY_NAME) as tmp:
+    with atomic(out / SUMMARY_NAME) as tmp:
         tmp.write_text(table + "\n")
     print(table if len(res.data["index"]) <= 50 else table.splitlines()[-1])
     written = [out / SUMMARY_NAME]
     if res.complete and not args.no_plots:
         path = out / PLOT_NAME
-        with _atomic(path) as tmp:
+        with atomic(path) as tmp:
             fig = plot_sweep(res, tmp)
         if fig is None:
             print("no plot: only sweeps with one or two varying axes (grid mode) are plotted")

@@ -13,15 +13,13 @@ report row is produced, at reduced resolution):
    previous slope's periodic gait (full) [from the -1 deg initial state].
 
 Every row of REPORT.md is built from a measured value; a value that was not computed (``--quick``) says
-so instead of a number.
+so instead of a number. The command (``jaxwalk reproduce``: flags, checks) is :mod:`jaxwalk.cli_reproduce`;
+``p`` / ``config`` of the functions below change the walker (default: set A at -1 deg, WalkerConfig's).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -90,15 +88,24 @@ def knee_numbers(p) -> dict:
     return out
 
 
-def walk_descriptors(knee: str, t_final: float, last: int, stream) -> dict:
-    """Walk ``t_final`` seconds at -1 deg from the initial state; descriptors, events, the trajectory."""
-    from jaxwalk import events, initial, presets
-    from jaxwalk.cli import simulate_chunked
-    from jaxwalk.gait import steady_state, step_descriptors
+def _walker(knee: str, p=None, config=None):
+    """(params, config) of ``knee``: the default walker at -1 deg, or ``p`` and ``config`` with that knee."""
+    import dataclasses
+
+    from jaxwalk import presets
     from jaxwalk.params import WalkerConfig
 
-    p = presets.default_params(-1.0)
-    cfg = WalkerConfig(knee=knee)
+    p = presets.default_params(-1.0) if p is None else p
+    return p, WalkerConfig(knee=knee) if config is None else dataclasses.replace(config, knee=knee)
+
+
+def walk_descriptors(knee: str, t_final: float, last: int, stream, p=None, config=None) -> dict:
+    """Walk ``t_final`` seconds at -1 deg from the initial state; descriptors, events, the trajectory."""
+    from jaxwalk import events, initial
+    from jaxwalk.gait import steady_state, step_descriptors
+    from jaxwalk.runner import simulate_chunked
+
+    p, cfg = _walker(knee, p, config)
     traj = simulate_chunked(p, initial.initial_state(p, knee), cfg, t_final, knee, stream)
     ns = SimpleNamespace(**traj)
     d = step_descriptors(ns, float(p.weight()))
@@ -116,14 +123,12 @@ def walk_descriptors(knee: str, t_final: float, last: int, stream) -> dict:
     )
 
 
-def periodic_numbers(knee: str, stream) -> dict:
-    """Periodic gait of the default walker at -1 deg (summary dict of :mod:`jaxwalk.cli_gait`)."""
-    from jaxwalk import periodic, presets
-    from jaxwalk.cli_gait import gait_summary
-    from jaxwalk.params import WalkerConfig
+def periodic_numbers(knee: str, stream, p=None, config=None) -> dict:
+    """Periodic gait of the default walker at -1 deg (:func:`jaxwalk.summaries.gait_summary`)."""
+    from jaxwalk import periodic
+    from jaxwalk.summaries import gait_summary
 
-    p = presets.default_params(-1.0)
-    cfg = WalkerConfig(knee=knee)
+    p, cfg = _walker(knee, p, config)
     print(f"[{knee}] periodic gait at -1 deg ...", file=stream, flush=True)
     g = periodic.solve(p, cfg)
     s = gait_summary(g, p, cfg, with_descriptors=True)
@@ -131,13 +136,11 @@ def periodic_numbers(knee: str, stream) -> dict:
     return s
 
 
-def slope_study(knee: str, slopes, n_steps: int, gait0, stream) -> dict:
+def slope_study(knee: str, slopes, n_steps: int, gait0, stream, p=None, config=None) -> dict:
     """Fig. 8 for one knee: followed periodic gaits (if ``gait0``) and steps walked per slope."""
-    from jaxwalk import continuation, initial, presets
-    from jaxwalk.params import WalkerConfig
+    from jaxwalk import continuation, initial
 
-    p = presets.default_params(-1.0)
-    cfg = WalkerConfig(knee=knee)
+    p, cfg = _walker(knee, p, config)
     out = dict(slopes=np.asarray(slopes, float))
     if gait0 is not None:
         gaits = continuation.follow_gait(p, cfg, slopes, x0=gait0.x, stream=stream)
@@ -482,81 +485,3 @@ def write_report(path: Path, r: dict, rows: list[dict]) -> None:
             )
     lines += ["", "Figures: " + ", ".join(FIG_NAMES), ""]
     path.write_text("\n".join(lines))
-
-
-# ---------------------------------------------------------------------------------------------
-# the command
-# ---------------------------------------------------------------------------------------------
-
-
-def add_reproduce(subparsers) -> None:
-    """Register ``jaxwalk reproduce``."""
-    parser = subparsers.add_parser(
-        "reproduce",
-        help="regenerate the paper's Figs. 3-8 and REPORT.md (paper vs jaxwalk, claim by claim)",
-        description="Regenerate paper Figs. 3-8 and write REPORT.md with the paper's value, jaxwalk's value "
-        "and their agreement for every claim. --quick is a reduced-resolution smoke run (CI).",
-    )
-    parser.add_argument(
-        "--out", type=Path, default=Path("out/reproduce"), help="output folder (out/reproduce)"
-    )
-    parser.add_argument("--quick", action="store_true", help="reduced resolution (minutes, for CI)")
-    parser.set_defaults(func=run_reproduce)
-
-
-def run_reproduce(args: argparse.Namespace) -> int:
-    """Handler of ``jaxwalk reproduce``."""
-    import datetime
-
-    import jax
-
-    import jaxwalk
-    from jaxwalk import plots, presets
-    from jaxwalk.cli import _atomic, _cut_at_fall, _enable_compilation_cache, _git_revision
-
-    _enable_compilation_cache()
-    cfg = settings(args.quick)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    stream = sys.stderr
-    start = time.perf_counter()
-    p = presets.default_params(-1.0)
-
-    def save(name, fig):
-        with _atomic(out / name) as tmp:
-            plots.save(fig, tmp)
-
-    save(FIG_NAMES[0], plots.fig3_fourbar(p))
-    save(FIG_NAMES[1], plots.fig4_dthetak_dthetat(p))
-    r = dict(quick=args.quick, knee=knee_numbers(p))
-    r["walks"] = {k: walk_descriptors(k, cfg.walk_s, cfg.steady_last, stream) for k in KNEES}
-    runs = {k: (_cut_at_fall(v["traj"]), v["p"]) for k, v in r["walks"].items()}
-    save(FIG_NAMES[2], plots.fig5_phase(runs))
-    save(FIG_NAMES[3], plots.fig6_knee(runs, {k: v["strikes"] for k, v in r["walks"].items()}))
-    save(FIG_NAMES[4], fig7(r["walks"]))
-    if cfg.periodic:
-        r["periodic"] = {k: periodic_numbers(k, stream) for k in KNEES}
-    r["slopes"] = {}
-    for k in KNEES:
-        # a periodic gait that did not converge is reported as such; the walks then start from the
-        # initial state, like the quick run's
-        g0 = r["periodic"][k]["gait"] if cfg.periodic and r["periodic"][k]["converged"] else None
-        s = slope_study(k, cfg.slopes, cfg.walk_n, g0, stream)
-        s["n_steps"] = cfg.walk_n
-        r["slopes"][k] = s
-    save(FIG_NAMES[5], fig8(r["slopes"]))
-    r.update(
-        wall_s=time.perf_counter() - start,
-        date=datetime.date.today().isoformat(),
-        device=f"{jax.devices()[0].platform} x{jax.device_count()}",
-        version=jaxwalk.__version__,
-        git_revision=_git_revision(),
-    )
-    rows = report_rows(r)
-    with _atomic(out / "REPORT.md") as tmp:
-        write_report(tmp, r, rows)
-    with _atomic(out / "report.json") as tmp:
-        tmp.write_text(json.dumps(dict(rows=rows, wall_s=r["wall_s"], quick=args.quick), indent=1))
-    print((out / "REPORT.md").read_text())
-    print(f"wrote {', '.join(FIG_NAMES)}, REPORT.md and report.json in {out} ({r['wall_s']:.0f} s)")
-    return 0

@@ -68,7 +68,8 @@ def run_from_settings(cfg: dict, stream=None) -> dict:
     stream = sys.stderr if stream is None else stream  # looked up at call time (pytest swaps it)
 
     from jaxwalk.params import WalkerConfig
-    from jaxwalk.presets import default_params
+    from jaxwalk.presets import LAB_FACTORS, default_params
+    from jaxwalk.validate import validate
     from optimize import report
     from optimize.loop import LoopSettings, run
     from optimize.objectives import ObjectiveSpec, followed_guess, gait_guess
@@ -86,8 +87,11 @@ def run_from_settings(cfg: dict, stream=None) -> dict:
         if bad:
             raise ValueError(f"[{sec}]: unknown keys {sorted(bad)} (known: {sorted(DEFAULTS[sec])})")
     w = cfg["walker"]
+    if w["param_set"] not in LAB_FACTORS:
+        raise ValueError(f"[walker] param_set must be one of {sorted(LAB_FACTORS)}, got {w['param_set']!r}")
     base = default_params(float(w["slope_deg"]), w["param_set"])
     config = WalkerConfig(knee="fourbar")
+    validate(base, config)  # e.g. a slope out of range: before anything is compiled
     par = make_parametrization(base, DesignBounds(**known(DesignBounds, "bounds")))
     spec = ObjectiveSpec.make(**known(ObjectiveSpec, "objective"))
     loop_settings = LoopSettings(**known(LoopSettings, "loop"))
@@ -164,6 +168,39 @@ def _jsonable(v):
     raise TypeError(f"not JSON serialisable: {type(v)}")
 
 
+def check_flags(args) -> None:
+    """The flags' values, before anything is read or computed (``BadInput`` naming the flag)."""
+    from jaxwalk import cli_common as cc
+
+    for flag, v in (("--iters", args.iters), ("--walk-steps", args.walk_steps)):
+        cc.check_at_least(v, 1, flag)
+    cc.check_positive(args.lr, "--lr")
+    cc.check_positive(args.rho_max, "--rho-max")
+    cc.check_finite(args.slope_deg, "--slope-deg")
+    cc.check_finite(args.slopes_deg, "--slopes-deg")
+    for flag in ("--w-impact", "--w-efficiency", "--w-stability"):
+        v = getattr(args, flag[2:].replace("-", "_"))
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise cc.BadInput(f"{flag} must be a finite number >= 0, got {v}")
+    if args.config is not None and not Path(args.config).is_file():
+        raise cc.BadInput(f"--config {args.config}: no such file")
+    if args.out is not None:
+        cc.check_out_path(args.out)
+
+
+def _check_walker(cfg: dict, args) -> None:
+    """The design walker of the merged settings is valid (a slope in range, a known parameter set)."""
+    from jaxwalk import cli_common as cc
+    from jaxwalk.params import WalkerConfig
+    from jaxwalk.presets import LAB_FACTORS, default_params
+
+    w = cfg["walker"]
+    if w["param_set"] not in LAB_FACTORS:
+        raise cc.BadInput(f"[walker] param_set must be one of {sorted(LAB_FACTORS)}, got {w['param_set']!r}")
+    slope = f"--slope-deg {args.slope_deg:g}" if args.slope_deg is not None else "[walker] slope_deg"
+    cc.check_walker(default_params(float(w["slope_deg"]), w["param_set"]), WalkerConfig(), {"slope": slope})
+
+
 def _add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--config", help="TOML settings file (see examples/optimize.toml)")
     ap.add_argument("--slope-deg", type=float, help="design slope [deg], paper sign (default -1)")
@@ -181,32 +218,58 @@ def _add_arguments(ap: argparse.ArgumentParser) -> None:
 
 
 def _main(args) -> int:
+    from jaxwalk import cli_common as cc
+
+    prog = getattr(args, "prog", "python -m optimize")
+    try:
+        check_flags(args)
+        cfg = settings(args)
+        _check_walker(cfg, args)
+        out = cfg["report"]["out"]
+        cc.make_out_dir(out, "--out" if args.out is not None else "[report] out")
+    except (ValueError, OSError) as err:  # cc.BadInput is a ValueError; OSError: an unreadable --config
+        print(f"{prog}: error: {cc.one_line(err)}", file=sys.stderr)
+        return 2
+
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from jaxwalk.cli import _enable_compilation_cache
+    from jaxwalk.io import enable_compilation_cache
     from optimize.objectives import DesignFailure
 
     # the four-bar value-and-gradient program takes ~10 min to compile on a 2-core CPU: keep it
-    _enable_compilation_cache()
+    enable_compilation_cache()
 
     try:
-        run_from_settings(settings(args))
+        run_from_settings(cfg)
     except (ValueError, DesignFailure, OSError) as err:
-        print(f"optimize: error: {err}", file=sys.stderr)
+        print(f"{prog}: error: {cc.one_line(err)}", file=sys.stderr)
         return 2
     return 0
 
 
 def add_optimize(subparsers) -> argparse.ArgumentParser:
     """Register the ``optimize`` subcommand on an argparse ``subparsers`` (``set_defaults(func=...)``)."""
-    ap = subparsers.add_parser("optimize", help="gradient-based design of the four-bar knee (b1..b4)")
+    from jaxwalk import cli_common as cc
+
+    ap = cc.add_command(
+        subparsers,
+        "optimize",
+        help="gradient-based design of the four-bar knee (b1..b4)",
+        description=__doc__.split("\n\n")[0].replace("\n", " "),
+        examples=(
+            "jaxwalk optimize --config examples/optimize.toml --iters 5 --out out/optimize",
+            "jaxwalk optimize --slope-deg -0.8 --iters 3 --no-verify",
+        ),
+    )
     _add_arguments(ap)
-    ap.set_defaults(func=_main)
+    ap.set_defaults(func=_main, prog=ap.prog)
     return ap
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m optimize", description=__doc__.splitlines()[0])
+    from jaxwalk.cli_common import Parser
+
+    ap = Parser(prog="python -m optimize", description=__doc__.splitlines()[0])
     _add_arguments(ap)
     return _main(ap.parse_args(argv))

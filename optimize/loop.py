@@ -54,6 +54,24 @@ class LoopSettings:
     predict: bool = True
     rho_gradient: bool = True
 
+    def __post_init__(self):
+        # bad input found here, before the first (minutes-long) evaluation; max_iters = 0 would leave
+        # run() without a best design
+        for name, low in (("max_iters", 1), ("patience", 1), ("max_failures", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise ValueError(
+                    f"LoopSettings.{name} ([loop] {name}) must be an integer >= {low}, got {v!r}"
+                )
+        for name in ("learning_rate", "grad_tol", "rel_improvement"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (v >= 0 and v < float("inf")):
+                raise ValueError(
+                    f"LoopSettings.{name} ([loop] {name}) must be a finite number >= 0, got {v!r}"
+                )
+        if not self.learning_rate > 0:
+            raise ValueError(f"LoopSettings.learning_rate must be positive, got {self.learning_rate!r}")
+
 
 @dataclasses.dataclass
 class Result:

@@ -56,7 +56,61 @@ def test_a_command_is_required(capsys):
     with pytest.raises(SystemExit) as exc:
         cli.main([])
     assert exc.value.code == 2
-    assert "knee" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith("jaxwalk: error:") and "knee" in err and len(err.strip().splitlines()) == 1
+
+
+COMMANDS = ("knee", "params", "walk", "gait", "reproduce", "sweep", "optimize")
+WALKER_COMMANDS = ("walk", "gait", "reproduce", "sweep")
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_help_shows_an_example(command, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main([command, "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "examples:" in out and f"\n  jaxwalk {command} " in out
+    if command in WALKER_COMMANDS:  # the shared walker options
+        for flag in ("--set", "--param", "--kneecap"):
+            assert flag in out, flag
+
+
+def test_the_help_examples_parse():
+    import argparse
+    import shlex
+
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    examples = [
+        line.strip()
+        for p in sub.choices.values()
+        for line in (p.epilog or "").splitlines()
+        if line.startswith("  ")
+    ]
+    assert len(examples) >= len(COMMANDS)
+    for example in examples:
+        args = parser.parse_args(shlex.split(example)[1:])  # parsed, not run
+        assert callable(args.func), example
+
+
+def test_walker_options_map_to_params_and_config():
+    from jaxwalk import cli_common as cc
+    from jaxwalk.params import WalkerConfig
+
+    args = cli.build_parser().parse_args(
+        ["walk", "--set", "B", "--param", "k_knee=150", "--param", "theta_bf_deg=20", "--kneecap", "paper"]
+    )
+    p, blame = cc.walker_params(args, -0.5)
+    base = cli.presets.default_params(-0.5, "B")
+    assert float(p.k_knee) == 150.0 and abs(float(p.theta_bf) - 20.0 * 3.141592653589793 / 180) < 1e-15
+    assert float(p.c_knee) == float(base.c_knee) and float(p.slope) == float(base.slope)
+    assert blame == {"k_knee": "--param k_knee=150", "theta_bf": "--param theta_bf_deg=20"}
+    assert cc.walker_config(args, "pin").kneecap_pull is True
+    # no --kneecap: WalkerConfig's default, whatever it is
+    default = cli.build_parser().parse_args(["gait"])
+    assert cc.walker_config(default, "pin").kneecap_pull == WalkerConfig().kneecap_pull
+    assert cc.KNEECAP_LAWS[cc.default_kneecap()] == WalkerConfig().kneecap_pull
 
 
 def test_python_dash_m_entry_point(tmp_path):

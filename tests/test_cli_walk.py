@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from jaxwalk import cli, events, presets
+from jaxwalk import cli, events, presets, runner
 from jaxwalk.simulate import FATAL, HIP_LOW
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -20,7 +20,7 @@ TIME_TOL = 1e-9  # [s] accumulated float error of t over a few thousand steps
 
 @pytest.fixture
 def two_chunks(monkeypatch):
-    monkeypatch.setattr(cli, "WALK_CHUNK_S", CHUNK_S)
+    monkeypatch.setattr(runner, "CHUNK_S", CHUNK_S)
 
 
 def _walk(out, *extra):
@@ -63,7 +63,7 @@ def test_walk_writes_a_gif(tmp_path, two_chunks):
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--slope", "40"], "WalkerParams.slope = 40.00 deg is out of range (|slope| < 30 deg)"),
+        (["--slope", "40"], "--slope 40: WalkerParams.slope = 40.00 deg is out of range (|slope| < 30 deg)"),
         (["--steps", "0"], "--steps must be at least 1"),
         (["--dt=0"], "--dt must be in (0, 0.005] s, got 0.0"),
     ],
