@@ -198,6 +198,7 @@ WALK_KNEES = ("pin", "fourbar")
 WALK_SECONDS_PER_STEP = 0.8  # horizon per requested step [s]; the default gait's period is ~0.74 s
 FIG5_NAME = "fig5_phase.png"
 FIG6_NAME = "fig6_knee.png"
+WALKS_GIF_NAME = "walk.gif"  # both knees side by side (written when more than one knee walks)
 _SLOPE_FLAG = "set the slope with --slope [deg]"
 
 
@@ -208,7 +209,8 @@ def _add_walk(subparsers) -> None:
         help="simulate the walkers: per-step table, paper Figs. 5 and 6, GIFs and trajectories",
         description="Simulate a walker (default: set A) from a near-gait state after heel strike, with "
         "a pin (JK) and/or a four-bar (4B) knee, on a slope. Prints a per-step table and writes paper "
-        "Figs. 5 and 6, an animated GIF and the trajectory (npz + json) of each knee into --out. "
+        "Figs. 5 and 6, an animated GIF and the trajectory (npz + json) of each knee into --out, and "
+        f"with both knees {WALKS_GIF_NAME}, the two walkers side by side. "
         "A walker that falls is a result (exit status 0); bad input exits with status 2.",
         examples=(
             "jaxwalk walk --knee pin --steps 10 --out out/walk_pin",
@@ -328,6 +330,10 @@ def _run_walk(args: argparse.Namespace) -> int:
         with atomic(out / name) as tmp:
             plots.save(fig, tmp)
         written.append(out / name)
+    if len(cut) > 1 and not args.no_gif:  # both knees: one GIF with the walkers side by side
+        with atomic(out / WALKS_GIF_NAME) as tmp:
+            plots.walks_animation(cut, tmp)
+        written.append(out / WALKS_GIF_NAME)
     for path in written:
         print(f"wrote {path}")
     return 0

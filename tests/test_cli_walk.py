@@ -58,6 +58,53 @@ def test_walk_writes_a_gif(tmp_path, two_chunks):
     assert _walk(tmp_path) == 0
     data = (tmp_path / "walk_pin.gif").read_bytes()
     assert data.startswith(GIF_MAGIC) and len(data) < MAX_GIF_BYTES
+    assert not (tmp_path / cli.WALKS_GIF_NAME).exists()  # one knee: no side-by-side GIF
+
+
+FAKE_SAMPLES = 4  # samples of the stand-in walk, FAKE_DT apart: 0.15 s, a GIF of 4 frames at 20 frames/s
+FAKE_DT = 0.05  # [s]
+
+
+def _fake_walk(params, state0, config, t_final, label, stream=None):
+    """Stand-in for ``simulate_chunked`` (no compilation): the initial pose sliding forward, foot 1 loaded."""
+    t = np.arange(FAKE_SAMPLES) * FAKE_DT
+    q = np.tile(np.asarray(state0.q, dtype=float), (FAKE_SAMPLES, 1))
+    q[:, 0] += 0.4 * t
+    grf = np.zeros((FAKE_SAMPLES, 2, 2))
+    grf[:, 0] = [2.0, 60.0]
+    contact_pos = np.zeros((FAKE_SAMPLES, 2, 2))
+    contact_pos[:, :, 0] = q[:, :1] + [0.0, 0.3]
+    return dict(
+        t=t,
+        q=q,
+        qd=np.zeros_like(q),
+        grf=grf,
+        grf_max=grf[:, :, 1].copy(),
+        contact_pos=contact_pos,
+        status=np.zeros(FAKE_SAMPLES, dtype=np.int32),
+        newton_err=np.zeros(FAKE_SAMPLES),
+    )
+
+
+def test_walk_with_both_knees_writes_them_side_by_side(tmp_path, capsys, monkeypatch):
+    from PIL import Image
+
+    from jaxwalk import plots
+
+    monkeypatch.setattr(cli, "simulate_chunked", _fake_walk)
+    assert cli.main(["walk", "--knee", "both", "--steps", "1", "--out", str(tmp_path)]) == 0
+    path = tmp_path / cli.WALKS_GIF_NAME
+    assert f"wrote {path}" in capsys.readouterr().out
+    assert {"walk_pin.gif", "walk_fourbar.gif"} <= {f.name for f in tmp_path.iterdir()}
+    assert not list(tmp_path.glob(".*tmp*")), "temporary files left behind"
+    data = path.read_bytes()
+    assert data.startswith(GIF_MAGIC) and len(data) < MAX_GIF_BYTES
+    panel = [round(s * plots.GIF_DPI) for s in plots.GIF_FIGSIZE]  # 640 x 480 px
+    with Image.open(path) as im:
+        assert im.size == (2 * panel[0], panel[1]) and im.n_frames == FAKE_SAMPLES  # two panels, animated
+
+    assert cli.main(["walk", "--knee", "both", "--steps", "1", "--out", str(tmp_path / "n"), "--no-gif"]) == 0
+    assert not list((tmp_path / "n").glob("*.gif"))
 
 
 @pytest.mark.parametrize(
