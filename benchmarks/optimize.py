@@ -15,7 +15,7 @@
    warm-started from the nearest gait found so far. Reported: the best objective each reaches.
 
 Run ``python benchmarks/optimize.py [--budget 12] [--repeats 3] [--skip-baseline]``; the figures are
-in the optimize README section.
+in benchmarks/README.md (Design optimisation) and docs/optimize.md (Benchmark).
 """
 
 from __future__ import annotations

@@ -341,8 +341,8 @@ def report_rows(r: dict) -> list[dict]:
             if b <= 0:
                 why += (
                     " The 4B swing foot passes below ground level: its contact is switched off while its "
-                    "knee is flexed (the scuffing rule of rigid passive walkers, README), which the rigid "
-                    "model's foot would not need."
+                    "knee is flexed (the scuffing rule of rigid passive walkers, docs/model.md), which the "
+                    "rigid model's foot would not need."
                 )
         elif key == "grf_loading":
             raw = _ratio(w, "grf_raw")
@@ -437,7 +437,7 @@ def write_report(path: Path, r: dict, rows: list[dict]) -> None:
         f"Run: `jaxwalk reproduce{' --quick' if r['quick'] else ''}`, {r['date']}, {r['wall_s']:.0f} s on "
         f"{r['device']}; jaxwalk {r['version']} ({r['git_revision'] or 'no git revision'}).",
         "Default walker: the lab's set A scaled to 6 kg and 0.6 m, Table I knee, compliant Hunt-Crossley "
-        "contact, push-only kneecap (README). Agreement: yes / partly / no / not computed.",
+        "contact, push-only kneecap (docs/model.md). Agreement: yes / partly / no / not computed.",
         "",
         "| claim | paper | jaxwalk | agreement | why they differ |",
         "|---|---|---|---|---|",

@@ -45,8 +45,8 @@ central difference of the first-order product ``J v`` (2 tangents, Re v and Im v
 ``(x* +- h dx*_i, p(z +- h e_i))``, so the program needs first derivatives of the map only: the
 exact route (a jvp of the jvp, 8 second-order tangent pairs) ran out of memory while compiling
 (> 14 GB on the 23 GB machine), and autodiff of the multipliers would differentiate all 10 columns
-of J. ``h = ObjectiveSpec.rho_step`` (1e-4): the steps compared are in the README (optimize, Measured) and
-in tests/test_optimize.py.
+of J. ``h = ObjectiveSpec.rho_step`` (1e-4): the gradient checks are in docs/optimize.md (Gradients), the
+steps compared in tests/test_optimize.py.
 
 The plain objectives (:func:`impact_objective`, :func:`efficiency_objective`,
 :func:`combined_objective`) are pure, traceable functions of (z, x0, base) for readers and for

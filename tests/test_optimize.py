@@ -6,7 +6,7 @@ first-order gradient formula on a smooth 3-D map, plus the issue's short optimis
 four-bar walker (two Adam iterations of the impact objective, ~10 min: its program compiles for
 ~5 min). The other four-bar tests are ``slow``: the gradient of each objective part against central
 differences of re-solved periodic gaits, and three iterations of the combined objective (its
-value-and-gradient program compiles for ~10 min on the 2-core CPU; README, optimize section).
+value-and-gradient program compiles for ~10 min on the 2-core CPU; docs/optimize.md, Running it).
 """
 
 import argparse
@@ -465,7 +465,8 @@ def test_short_optimisation_run_lowers_the_impact(fourbar, tmp_path):
     hist = [json.loads(line) for line in log.read_text().splitlines()]
     assert [h["ok"] for h in hist] == [True, True], hist
     first, second = hist[0]["objective"], hist[1]["objective"]
-    # regression pin (README, optimize: Measured): Table I's impact objective, 9.8153 W
+    # regression pin: Table I's impact objective, 9.8153 W (docs/optimize.md, Loop, starting gait,
+    # verification)
     assert first == pytest.approx(9.8153, abs=1e-3)
     assert second < first - 1e-3, (first, second)  # Adam step 0.25 in each z: predicted ~0.075 W
     assert float(res.evaluation.objective) == pytest.approx(second, rel=1e-12)
@@ -479,8 +480,9 @@ def test_short_optimisation_lowers_the_objective(fourbar, tmp_path):
     I's smooth clearance (0.0386 mm) starts just inside the penalty, whose gradient then dominates
     although the penalty is worth only 0.002: the first steps go up (measured: 10.374 -> 10.382 ->
     10.380 at lr 0.05; 10.374 -> 10.429 -> 10.415 at lr 0.25, below the start from the fifth
-    iterate; README, optimize: Full runs). Without it the first run's first step went 10.37200 ->
-    10.31857. Its program compiles for ~10 min on the 2-core CPU, hence slow."""
+    iterate: the run in docs/optimize_run_clearance/, docs/optimize.md). Without it the first step of
+    docs/optimize_run/ went 10.37200 -> 10.31857. Its program compiles for ~10 min on the 2-core CPU,
+    hence slow."""
     base, config, par, _, x0 = fourbar
     spec = ObjectiveSpec.make(w_clearance=0.0)
     settings = loop.LoopSettings(max_iters=3, patience=10)
