@@ -158,15 +158,39 @@ def knee_curve(phi, p: WalkerParams):
 # differentiable in b1..b4, theta_bf, while derivatives in phi (mass matrix, velocity terms, Newton
 # Jacobians) differentiate a cosine series instead of three levels of atan2 / acos geometry: the
 # compiled four-bar acceleration shrinks from 2.7x to 1.45x the pin's (optimized HLO lines).
-SERIES_TERMS = 64
+SERIES_TERMS = 56
 _SERIES_LO, _SERIES_HI = (math.radians(a) for a in PHI_RANGE_DEG)
 _SERIES_THETA = np.pi * (np.arange(SERIES_TERMS) + 0.5) / SERIES_TERMS  # Chebyshev nodes (first kind)
 _SERIES_NODES = _SERIES_LO + 0.5 * (np.cos(_SERIES_THETA) + 1.0) * (_SERIES_HI - _SERIES_LO)
 _SERIES_DCT = 2.0 / SERIES_TERMS * np.cos(np.outer(np.arange(SERIES_TERMS), _SERIES_THETA))
 _SERIES_DCT[0] *= 0.5
 _SERIES_K = np.arange(SERIES_TERMS, dtype=float)
+_SERIES_EDGE = 1e-9  # the basis' argument stays this far inside [-1, 1] (arccos' derivative is singular)
 SERIES_TAIL_TOL = 1e-12  # largest allowed |coefficient| among the last four (convergence check)
-_SERIES_EDGE = 1e-9  # the series argument stays this far inside [-1, 1] (arccos' derivative is singular)
+
+
+#: derivative levels of the series kept by :func:`knee_series_levels`: the knee map and its first four
+#: phi-derivatives (the vector field needs two, its Jacobians - Newton, implicit gradients - three, and
+#: one more keeps second derivatives of those exact)
+SERIES_LEVELS = 5
+
+
+def _chebyshev_derivative_matrix(n: int) -> np.ndarray:
+    """(n, n) matrix taking the coefficients of sum_k c_k T_k(s) to those of its derivative in s."""
+    d = np.zeros((n, n))
+    for j in range(n):
+        c = np.zeros(n)
+        c[j] = 1.0
+        out = np.zeros(n + 1)  # recurrence d_{k-1} = d_{k+1} + 2 k c_k, then d_0 halved
+        for k in range(n - 1, 0, -1):
+            out[k - 1] = out[k + 1] + 2.0 * k * c[k]
+        out[0] *= 0.5
+        d[:, j] = out[:n]
+    return d
+
+
+#: d/dphi of a series on PHI_RANGE_DEG, as a linear map of its coefficients
+_SERIES_DPHI = _chebyshev_derivative_matrix(SERIES_TERMS) * 2.0 / (_SERIES_HI - _SERIES_LO)
 
 
 def knee_series(p: WalkerParams):
@@ -174,11 +198,73 @@ def knee_series(p: WalkerParams):
     return jnp.asarray(_SERIES_DCT) @ knee_curve(jnp.asarray(_SERIES_NODES), p)
 
 
-def knee_curve_series(phi, coeffs):
-    """:func:`knee_curve` from its Chebyshev coefficients (``phi`` scalar or (n,)) (..., 3)."""
+def knee_series_levels(p_or_coeffs):
+    """Coefficients of :func:`knee_curve` and of its first SERIES_LEVELS - 1 phi-derivatives.
+
+    Args:
+        p_or_coeffs: parameters, or the (SERIES_TERMS, 3) coefficients of :func:`knee_series`.
+    Returns:
+        (SERIES_TERMS, SERIES_LEVELS * 3): columns ``3 l .. 3 l + 2`` are the series of
+        d^l knee_curve / d phi^l, so that one product with the basis evaluates them all.
+    """
+    c = p_or_coeffs if isinstance(p_or_coeffs, jax.Array | np.ndarray) else knee_series(p_or_coeffs)
+    levels = [c]
+    for _ in range(SERIES_LEVELS - 1):
+        levels.append(jnp.asarray(_SERIES_DPHI) @ levels[-1])
+    return jnp.concatenate(levels, axis=1)
+
+
+def _series_basis(phi):
+    """Chebyshev polynomials T_k(s) = cos(k arccos s) of phi mapped to s in [-1, 1], (..., SERIES_TERMS).
+
+    One fused elementwise kernel (the recurrence T_{k+1} = 2 s T_k - T_{k-1} has fewer flops but XLA
+    emits one kernel per term: measured 58 kernels and slower). Only evaluated at stop_gradient'ed
+    angles by the simulations (:func:`_knee_curve_jet`), so arccos' singular derivative at the ends is
+    never taken there. Outside the range the argument is clipped (simulations flag a knee there).
+    """
     s = (2.0 * phi - (_SERIES_LO + _SERIES_HI)) / (_SERIES_HI - _SERIES_LO)
     t = jnp.arccos(jnp.clip(s, -1.0 + _SERIES_EDGE, 1.0 - _SERIES_EDGE))
-    return jnp.cos(t[..., None] * _SERIES_K) @ coeffs
+    return jnp.cos(t[..., None] * _SERIES_K)
+
+
+def knee_curve_levels(phi, levels):
+    """:func:`knee_curve` and its phi-derivatives 0..SERIES_LEVELS-1 at ``phi``, (..., SERIES_LEVELS, 3)."""
+    out = _series_basis(phi) @ levels
+    return out.reshape(out.shape[:-1] + (SERIES_LEVELS, 3))
+
+
+def _knee_curve_jet(phi, levels):
+    """:func:`knee_curve` whose phi-derivatives come from the derivative series, not from autodiff.
+
+    The series and its derivative levels are evaluated once, at ``phi0 = stop_gradient(phi)``, and
+    combined as the Taylor polynomial ``sum_l g_l(phi0) (phi - phi0)^l / l!``: its value is ``g_0`` and
+    its derivatives in ``phi`` at ``phi0`` are exactly ``g_1 .. g_4``, so every level of autodiff
+    (mass matrix, convective terms, Newton and implicit-gradient Jacobians) costs a few multiply-adds
+    instead of differentiating the 64-term series again. Derivatives in the coefficients (the links
+    b1..b4) pass through the levels. Derivatives of order > SERIES_LEVELS - 1 in phi are zero.
+    """
+    phi = jnp.asarray(phi)
+    phi0 = jax.lax.stop_gradient(phi)
+    d = (phi - phi0)[..., None]
+    g = knee_curve_levels(phi0, levels)
+    out = g[..., -1, :]
+    for k in range(SERIES_LEVELS - 1, 0, -1):
+        out = g[..., k - 1, :] + d / k * out
+    return out
+
+
+def knee_curve_series(phi, coeffs):
+    """:func:`knee_curve` from its series (``phi`` scalar or (n,)) (..., 3).
+
+    Args:
+        phi: four-bar angle [rad].
+        coeffs: (SERIES_TERMS, 3) coefficients (:func:`knee_series`) or the derivative levels of
+            :func:`knee_series_levels` (what simulations carry): both give the same values; with the
+            levels, derivatives in phi are evaluated from the derivative series (:func:`_knee_curve_jet`).
+    """
+    if coeffs.shape[-1] == 3:
+        return _series_basis(phi) @ coeffs
+    return _knee_curve_jet(phi, coeffs)
 
 
 @jax.tree_util.register_dataclass
@@ -191,7 +277,7 @@ class SeriesParams(WalkerParams):
     compiled acceleration). ``replace`` recomputes the coefficients, so they never go stale.
     """
 
-    knee_coeffs: jax.Array = None
+    knee_coeffs: jax.Array = None  # (SERIES_TERMS, 3 SERIES_LEVELS): knee_series_levels
 
     def replace(self, **changes) -> SeriesParams:
         return with_knee_series(WalkerParams.replace(plain_params(self), **changes))
@@ -209,7 +295,7 @@ def with_knee_series(p: WalkerParams) -> SeriesParams:
     """``p`` with :func:`knee_series` attached (traceable; recomputed from ``p``'s links)."""
     base = plain_params(p)
     names = [f.name for f in dataclasses.fields(WalkerParams)]
-    return SeriesParams(**{n: getattr(base, n) for n in names}, knee_coeffs=knee_series(base))
+    return SeriesParams(**{n: getattr(base, n) for n in names}, knee_coeffs=knee_series_levels(base))
 
 
 def knee_map(theta_f, theta_k, p: WalkerParams, knee: str, exact: bool = False):
@@ -236,7 +322,7 @@ def knee_map(theta_f, theta_k, p: WalkerParams, knee: str, exact: bool = False):
         g = knee_curve(theta_k, p)
     else:
         coeffs = getattr(p, "knee_coeffs", None)
-        g = knee_curve_series(theta_k, knee_series(p) if coeffs is None else coeffs)
+        g = knee_curve_series(theta_k, knee_series_levels(p) if coeffs is None else coeffs)
     return theta_f + g[..., 0], rot(theta_f, g[..., 1:])
 
 

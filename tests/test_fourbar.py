@@ -295,5 +295,5 @@ def test_series_params_replace_recomputes_the_coefficients():
     p = fourbar.with_knee_series(presets.default_params())
     q = p.replace(b1=float(p.b1) * 1.05)
     assert isinstance(q, fourbar.SeriesParams)
-    np.testing.assert_allclose(q.knee_coeffs, fourbar.knee_series(fourbar.plain_params(q)), atol=0)
+    np.testing.assert_allclose(q.knee_coeffs, fourbar.knee_series_levels(fourbar.plain_params(q)), atol=0)
     assert float(jnp.max(jnp.abs(q.knee_coeffs - p.knee_coeffs))) > 1e-6
