@@ -96,3 +96,48 @@ def test_passive_with_kneecap_damping_and_no_contact(knee):
     assert float(tr.dissipated[-1]) > 0.0
     total = np.asarray(tr.total_energy)
     assert np.max(np.abs(total - total[0])) < BALANCE_RTOL * float(tr.dissipated[-1])
+
+
+# walker.py's one-pass field against the generic assembly (dynamics.mass_matrix_terms and
+# contact.generalized_forces, the reference it replaces on the hot path): the same equations written
+# differently, so they agree to round-off; the stiff Jacobian drops the O(|F| L) term d J_f^T/dq F
+FIELD_RTOL = 1e-11  # accelerations and forces, relative to their largest entry
+KQ_RTOL = 0.05  # d qdd/dq: the dropped term, measured 1.2 % of the largest entry at 200 N of contact
+KV_RTOL = 1e-10  # d qdd/dqd: nothing dropped
+
+
+def _contact_states(knee):
+    """The stance foot pressed 1 mm into the ground, both knees in their kneecaps, moving."""
+    from jaxwalk.initial import initial_state
+
+    p = default_params(-1.0)
+    s = initial_state(p, knee)
+    q = s.q.at[1].add(-1e-3).at[3].set(-2e-4).at[5].set(-1e-4)
+    qd = jnp.array([0.4, -0.2, -1.0, -0.8, 1.2, -0.5])
+    return p, q, qd
+
+
+@pytest.mark.parametrize("knee", KNEES)
+def test_one_pass_field_equals_the_generic_assembly(knee):
+    from jaxwalk import contact, walker
+
+    p, q, qd = _contact_states(knee)
+    cfg = WalkerConfig(knee=knee)
+    qdd, aux = walker.acceleration(q, qd, p, cfg)
+    M, b, Qg = dynamics.mass_matrix_terms(q, qd, p, knee)
+    Q, aux_ref = contact.generalized_forces(q, qd, p, cfg)
+    assert float(aux_ref["grf"][:, 1].max()) > 10.0 and float(jnp.abs(aux_ref["knee_torque"]).min()) > 0.1
+    ref = jnp.linalg.solve(M, Qg + Q - b)
+    np.testing.assert_allclose(qdd, ref, rtol=0, atol=FIELD_RTOL * float(jnp.max(jnp.abs(ref))))
+    for k, v in aux_ref.items():
+        np.testing.assert_allclose(aux[k], v, rtol=0, atol=FIELD_RTOL * max(float(jnp.max(jnp.abs(v))), 1.0))
+
+    kq, kv = walker.stiff_jacobian(q, qd, p, cfg)
+    forces = lambda y: contact.generalized_forces(y[:6], y[6:], p, cfg)[0]  # noqa: E731
+    k_ref = jnp.linalg.solve(M, jax.jacfwd(forces)(jnp.concatenate([q, qd])))
+    kq_ref, kv_ref = k_ref[:, :6], k_ref[:, 6:]
+    np.testing.assert_allclose(kv, kv_ref, rtol=0, atol=KV_RTOL * float(jnp.max(jnp.abs(kv_ref))))
+    np.testing.assert_allclose(kq, kq_ref, rtol=0, atol=KQ_RTOL * float(jnp.max(jnp.abs(kq_ref))))
+    qdd2, _, (kq2, kv2) = walker.field_and_jacobian(q, qd, p, cfg)
+    np.testing.assert_array_equal(qdd2, qdd)
+    np.testing.assert_array_equal(kq2, kq)
