@@ -175,7 +175,8 @@ def _field(q, qd, p: WalkerParams, config: WalkerConfig, with_jacobian: bool):
 
         dq, dv = assemble(fq_hip, fq_leg, knee_q), assemble(fv_hip, fv_leg, knee_v)  # (6, 6) each
         rhs_hip = jnp.concatenate([r_hip[:, None], dq[:2], dv[:2]], axis=1)  # (2, 13)
-        rhs_ang = jnp.concatenate([r_ang[:, :, None], dq[2:].reshape(2, 2, 6), dv[2:].reshape(2, 2, 6)], axis=2)
+        ang_cols = [r_ang[:, :, None], dq[2:].reshape(2, 2, 6), dv[2:].reshape(2, 2, 6)]
+        rhs_ang = jnp.concatenate(ang_cols, axis=2)  # (2 legs, 2, 13)
     else:
         rhs_hip, rhs_ang = r_hip[:, None], r_ang[:, :, None]
     x_hip, x_ang = _solve_blocks(m_total, C, A, rhs_hip, rhs_ang)
