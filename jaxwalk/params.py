@@ -1,6 +1,6 @@
 """Walker parameters (a pytree of float leaves) and the static configuration.
 
-Conventions (see README "Conventions"):
+Conventions (see docs/model.md, "Conventions and units"):
 
 * slope-aligned frame: x along the ground, downhill-forward; y along the ground normal, up.
 * ``slope`` uses the paper's sign: a downhill walk has ``slope < 0`` (the paper's alpha = -1 deg).
@@ -131,7 +131,7 @@ class WalkerConfig:
     """
 
     knee: KneeKind = "fourbar"
-    newton_iters: int = 4
+    newton_iters: int = 6
     newton_tol: float = 1e-6
     jac_every: int = 1
     substeps: int = 4

@@ -54,7 +54,8 @@ LAB_FACTORS = {
     ),
 }
 
-#: Default contact and smoothing coefficients; the reasons are in README "Contact model".
+#: Default contact and smoothing coefficients; the reasons are in docs/model.md ("Parameters" table,
+#: "Where jaxwalk departs from the paper").
 CONTACT_DEFAULTS = dict(
     k_ground=1.0e7,  # static penetration of a 60 N walker ~0.33 mm (sub-millimetre)
     c_ground=10.0,  # Hunt-Crossley: restitution e = 1 - (2/3) c v_impact <= 0 above 0.15 m/s (plastic)
@@ -65,8 +66,11 @@ CONTACT_DEFAULTS = dict(
     scuff_width=0.01,
 )
 KNEE_SMOOTHING_DEFAULTS = dict(knee_width=1.0e-4, knee_torque_width=1.0e-2)
-# adaptive steps: GRF peak and hip position agree with rtol = 1e-6 to 4 digits at 1e-4 (benchmarks/README.md)
-ADAPTIVE_DEFAULTS = dict(rtol=1e-5, atol=1e-5, dt_min=1e-6, dt_max=5e-3)
+# adaptive steps (stiffly filtered error estimate, jaxwalk.simulate): at 1e-4 the GRF peak of a 1.6 s walk is
+# within 8e-5 (pin) / 9e-5 (four-bar) of the dt = 1.25e-5 fixed-step reference and the hip within 0.4 / 2 um
+# (benchmarks/integrator.py); dt_max = 2e-2 would save another 20 % of the steps but loses 30 um of hip
+# position
+ADAPTIVE_DEFAULTS = dict(rtol=1e-4, atol=1e-4, dt_min=1e-6, dt_max=5e-3)
 DT_DEFAULT = 1.0e-4  # fixed-step runs: dt = 4e-4 falls, 2e-4 has Newton failures at heel strike
 
 

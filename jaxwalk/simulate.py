@@ -139,20 +139,27 @@ def _status_of(q, qd, err, p: WalkerParams, config: WalkerConfig):
     return (s | jnp.where(out, KNEE_OUT_OF_RANGE, 0)).astype(jnp.int32)
 
 
-def _predicted_lu(p: WalkerParams, config: WalkerConfig, st: State, h):
+def _predicted_newton(p: WalkerParams, config: WalkerConfig, st: State, h):
     """Newton matrix at the predicted end of the step (explicit Taylor predictor), not its start:
     when a foot strikes or the kneecap engages during the step, the start has no contact stiffness and
-    a start-point Jacobian makes the fixed Newton budget diverge."""
+    a start-point Jacobian makes the fixed Newton budget diverge. Returns (LU factors, (K_q, K_v))."""
     a = st.a[-1]
-    jac = lambda q, v: stiff_jacobian(q, v, p, config)  # noqa: E731
-    return jax.lax.stop_gradient(newton_lu(jac, st.q + h * st.qd + 0.5 * h**2 * a, st.qd + h * a, h))
+    q, v = st.q + h * st.qd + 0.5 * h**2 * a, st.qd + h * a
+    kq, kv = jax.lax.stop_gradient(stiff_jacobian(q, v, p, config))
+    lu = jax.lax.stop_gradient(newton_lu(lambda *_: (kq, kv), q, v, h))
+    return lu, (kq, kv)
+
+
+def _predicted_lu(p: WalkerParams, config: WalkerConfig, st: State, h):
+    """LU factors of :func:`_predicted_newton` alone."""
+    return _predicted_newton(p, config, st, h)[0]
 
 
 def _advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu, iters: int):
     """One Radau step from ``st``: (q1, v1, stage guess, dissipated, newton_err, grf_max, a, vs)."""
     acc = lambda q, v: acceleration(q, v, p, config)[0]  # noqa: E731
     q1, v1, a, qs, vs, err = radau_step(acc, st.q, st.qd, h, st.a, lu, iters)
-    aux = jax.vmap(lambda q, v: contact.generalized_forces(q, v, p, config)[1])(qs, vs)
+    aux = jax.vmap(lambda q, v: acceleration(q, v, p, config)[1])(qs, vs)
     diss = st.dissipated + h * jnp.sum(RADAU_B * aux["p_diss"])
     fmax = jnp.max(aux["grf"][:, :, 1], axis=0)
     return q1, v1, jnp.stack([a[-1], a[-1]]), diss, err, fmax, a, vs
@@ -239,29 +246,71 @@ def _step_block(p: WalkerParams, config: WalkerConfig, state: State):
 #: on the nodes (0, 1/3, 1)
 GAMMA0 = 1.0 / 6.0
 SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 4.0
+# step sizes are rounded down to the grid dt_max * 2^(-n / H_GRID): a batched and a single call of the same
+# member (whose error estimates differ in the last bits) then take the same steps, unless a proposed step
+# falls within rounding of a grid point, and a step costs on average 1 - 2^(-1 / (2 H_GRID)) ~ 2 % more
+H_GRID = 16
 
 
-def _adaptive_interval(p: WalkerParams, config: WalkerConfig, st: State, h, t_end):
-    """Adaptive Radau steps from st.t to t_end (the last step lands on it). Returns (state, h, err, fmax).
+def _grid_step(h, dt_max):
+    """``h`` rounded down to the step-size grid ``dt_max 2^(-n / H_GRID)`` (n >= 0 an integer)."""
+    n = jnp.ceil(H_GRID * jnp.log2(dt_max / h) - 1e-6)
+    return dt_max * jnp.exp2(-jnp.maximum(n, 0.0) / H_GRID)
 
-    Local error: the embedded estimate above on (q, qd), scaled by atol + rtol |y| (RMS norm), the
-    step accepted if <= 1 and Newton converged; the next step h * clip(0.9 err^(-1/3), 0.2, 4). A
-    Newton failure quarters the step. A step at dt_min is accepted whatever its error (flagged if
-    Newton failed). A bounded ``while_loop``: under vmap each member keeps its own step size and the
-    batch runs until its slowest member is done.
+
+def _filtered_error(e_q, e_v, h, kq, kv):
+    """Hairer-Wanner's stiff filter of the embedded estimate: ``(I - h GAMMA0 J)^-1 e``.
+
+    ``J = [[0, I], [K_q, K_v]]`` is the first-order system's Jacobian with the stiff parts of the
+    Newton matrix. The raw estimate of a stiff, decaying mode (the contact and kneecap springs and
+    dampers, the regularised friction) grows like h |lambda| although the L-stable step damps that mode;
+    the filter divides it by ``1 - h GAMMA0 lambda``, so the step size follows the smooth motion. Non-stiff
+    components keep their O(h^3) estimate. Written as one 6 x 6 solve:
+    ``(I - (h g)^2 K_q - h g K_v) f_v = e_v + h g K_q e_q``, ``f_q = e_q + h g f_v``.
+    """
+    hg = h * GAMMA0
+    mat = jnp.eye(e_q.shape[0]) - hg**2 * kq - hg * kv
+    f_v = jnp.linalg.solve(mat, e_v + hg * (kq @ e_q))
+    return e_q + hg * f_v, f_v
+
+
+def _hermite_state(t, t0, q0, v0, a0, t1, q1, v1, a1):
+    """Cubic Hermite interpolants of q (from q, v) and v (from v, a) at t in [t0, t1] (third order)."""
+    h = t1 - t0
+    s = jnp.clip((t - t0) / jnp.where(h > 0, h, 1.0), 0.0, 1.0)
+    h00, h10 = (1 + 2 * s) * (1 - s) ** 2, s * (1 - s) ** 2
+    h01, h11 = s**2 * (3 - 2 * s), s**2 * (s - 1)
+    q = h00 * q0 + h10 * h * v0 + h01 * q1 + h11 * h * v1
+    v = h00 * v0 + h10 * h * a0 + h01 * v1 + h11 * h * a1
+    return q, v
+
+
+def _adaptive_interval(p: WalkerParams, config: WalkerConfig, st: State, prev: State, h, hist, t_out, t_stop):
+    """Adaptive Radau steps until ``st.t >= t_out``; no step ends after ``t_stop`` (the horizon's end).
+
+    Steps do not land on output times: the caller interpolates the output between ``prev`` (the state
+    before the last accepted step) and ``st``. Local error: the embedded estimate above on (q, qd), stiffly
+    filtered (:func:`_filtered_error`), scaled by atol + rtol |y| (RMS norm); the step is accepted if
+    <= 1 and Newton converged. Next step: ``h * clip(0.9 err^(-1/3), 0.2, 4)``, and after an accepted
+    step no more than Gustafsson's predictive factor ``(h / h_prev) (err_prev / err)^(1/3)`` allows (fewer
+    rejections where the error rises steadily, e.g. into an impact). A Newton failure quarters the step.
+    A step at dt_min is accepted whatever its error (flagged if Newton failed). A bounded
+    ``while_loop``: under vmap each member keeps its own step size and the batch runs until its slowest
+    member is done. ``hist`` = (previous accepted step, its error) for the predictive controller.
     """
 
     def cond(c):
-        s, _, n, _, _, _ = c
-        return (s.t < t_end - 1e-12) & (n < config.max_steps_per_output) & ((s.status & FATAL) == 0)
+        s, n = c[0], c[3]
+        return (s.t < t_out - 1e-12) & (n < config.max_steps_per_output) & ((s.status & FATAL) == 0)
 
     def body(c):
-        s, hp, n, emax, fmax, nrej = c
-        hh = jnp.clip(jnp.minimum(hp, t_end - s.t), 0.0, p.dt_max)
-        lu = _predicted_lu(p, config, s, hh)
+        s, pv, hp, n, emax, fmax, nrej, (h_acc, e_acc) = c
+        hh = jnp.clip(jnp.minimum(hp, t_stop - s.t), 0.0, p.dt_max)
+        lu, (kq, kv) = _predicted_newton(p, config, s, hh)
         q1, v1, a1, diss, nerr, fm, a, vs = _advance(p, config, s, hh, lu, config.newton_iters)
         e_v = hh * GAMMA0 * (s.a[-1] - 1.5 * a[0] + 0.5 * a[1])
         e_q = hh * GAMMA0 * (s.qd - 1.5 * vs[0] + 0.5 * vs[1])
+        e_q, e_v = _filtered_error(e_q, e_v, hh, kq, kv)
         y0 = jnp.concatenate([s.q, s.qd])
         y1 = jnp.concatenate([q1, v1])
         scale = p.atol + p.rtol * jnp.maximum(jnp.abs(y0), jnp.abs(y1))
@@ -270,19 +319,26 @@ def _adaptive_interval(p: WalkerParams, config: WalkerConfig, st: State, h, t_en
         newton_ok = nerr <= config.newton_tol
         at_min = hh <= p.dt_min * (1 + 1e-9)
         accept = (newton_ok & (err <= 1.0)) | at_min
-        fac = jnp.where(newton_ok, jnp.clip(SAFETY * err ** (-1.0 / 3.0), FAC_MIN, FAC_MAX), 0.25)
-        h_new = jnp.clip(hh * fac, p.dt_min, p.dt_max)
+        e_safe = jnp.maximum(err, 1e-10)
+        fac = jnp.clip(SAFETY * e_safe ** (-1.0 / 3.0), FAC_MIN, FAC_MAX)
+        pred = SAFETY * (hh / h_acc) * (e_acc / e_safe) ** (1.0 / 3.0) * e_safe ** (-1.0 / 3.0)
+        fac = jnp.where(accept & (h_acc > 0), jnp.clip(jnp.minimum(fac, pred), FAC_MIN, FAC_MAX), fac)
+        fac = jnp.where(newton_ok, fac, 0.25)
+        # a step cut short by the horizon's end says nothing about the next step's size
         clipped = hh < hp * (1 - 1e-9)
+        h_new = jnp.maximum(_grid_step(jnp.clip(hh * fac, p.dt_min, p.dt_max), p.dt_max), p.dt_min)
         h_next = jnp.where(accept & clipped, jnp.maximum(h_new, hp), h_new)
         new, e, f = _commit(p, config, s, hh, (q1, v1, a1, diss, nerr, fm), accept)
-        return new, h_next, n + 1, jnp.maximum(emax, e), jnp.maximum(fmax, f), nrej + (~accept)
+        pv = jax.tree.map(lambda a_, b_: jnp.where(accept, a_, b_), s, pv)
+        hist = (jnp.where(accept, hh, h_acc), jnp.where(accept, e_safe, e_acc))
+        return new, pv, h_next, n + 1, jnp.maximum(emax, e), jnp.maximum(fmax, f), nrej + (~accept), hist
 
     zero = jnp.zeros((), jnp.int32)
-    init = (st, h, zero, jnp.zeros(()), jnp.zeros(2), zero)
-    s, h, n, emax, fmax, nrej = jax.lax.while_loop(cond, body, init)
-    over = (n >= config.max_steps_per_output) & (s.t < t_end - 1e-12)
+    init = (st, prev, h, zero, jnp.zeros(()), jnp.zeros(2), zero, hist)
+    s, prev, h, n, emax, fmax, nrej, hist = jax.lax.while_loop(cond, body, init)
+    over = (n >= config.max_steps_per_output) & (s.t < t_out - 1e-12)
     s = dataclasses.replace(s, status=s.status | jnp.where(over, MAX_STEPS, 0).astype(jnp.int32))
-    return s, h, emax, fmax, n, nrej
+    return s, prev, h, hist, emax, fmax, n, nrej
 
 
 def _sample(p: WalkerParams, config: WalkerConfig, st: State, err, fmax, n_steps=0, n_rej=0) -> Trajectory:
@@ -397,28 +453,48 @@ def simulate_adaptive(
     """Adaptive-step Radau IIA rollout sampled every ``out_dt`` seconds (``n_out`` samples after t0).
 
     Local error control by ``params.rtol`` / ``params.atol`` between ``params.dt_min`` and
-    ``params.dt_max``, first step ``params.dt`` (see :func:`_adaptive_interval`). Pure and jitted;
-    vmappable (a batch runs until its slowest member is done). Forward-mode derivatives (``jax.jvp``,
-    ``jax.jacfwd``) work; reverse mode does not pass a ``while_loop``: use :func:`simulate_steps` for
-    ``jax.grad``.
+    ``params.dt_max``, first step ``params.dt`` (see :func:`_adaptive_interval`). Steps follow the
+    dynamics, not the output grid: a sample between two steps is the cubic Hermite interpolant of the
+    step's ends (third order, as the method; the forces and energies of the sample are evaluated at
+    that state), and only the horizon's end is landed on exactly, so ``final`` is the state at
+    ``t0 + n_out * out_dt``. Pure and jitted; vmappable (a batch runs until its slowest member is
+    done). Forward-mode derivatives (``jax.jvp``, ``jax.jacfwd``) work; reverse mode does not pass a
+    ``while_loop``: use :func:`simulate_steps` for ``jax.grad``.
 
     Returns:
         :class:`Trajectory` with ``n_out + 1`` samples; a member that failed keeps its last good
-        state and its sample times continue on the output grid.
+        state and its sample times continue on the output grid. ``n_steps`` / ``n_rejected`` count the
+        steps that ended within each output interval.
     """
     params = prepare(params, config)
     state0 = _with_stage_guess(params, config, state0)
     t0 = state0.t
+    t_stop = t0 + n_out * out_dt
 
     def out_step(carry, k):
-        st, h = carry
-        t_end = t0 + (k + 1) * out_dt
-        st, h, err, fmax, n, nrej = _adaptive_interval(params, config, st, h, t_end)
-        st_out = dataclasses.replace(st, t=jnp.asarray(t_end, st.t.dtype))
-        return (st_out, h), _sample(params, config, st_out, err, fmax, n, nrej)
+        st, prev, h, hist = carry
+        t_out = jnp.minimum(t0 + (k + 1) * out_dt, t_stop)
+        st, prev, h, hist, err, fmax, n, nrej = _adaptive_interval(
+            params, config, st, prev, h, hist, t_out, t_stop
+        )
+        q, v = _hermite_state(t_out, prev.t, prev.q, prev.qd, prev.a[-1], st.t, st.q, st.qd, st.a[-1])
+        done = st.t >= t_out - 1e-12  # a failed member stops short of t_out: its frozen state is sampled
+        frac = jnp.clip((t_out - prev.t) / jnp.maximum(st.t - prev.t, 1e-300), 0.0, 1.0)
+        out = dataclasses.replace(
+            st,
+            t=jnp.asarray(t_out, st.t.dtype),
+            q=jnp.where(done, q, st.q),
+            qd=jnp.where(done, v, st.qd),
+            dissipated=jnp.where(
+                done, prev.dissipated + frac * (st.dissipated - prev.dissipated), st.dissipated
+            ),
+        )
+        return (st, prev, h, hist), _sample(params, config, out, err, fmax, n, nrej)
 
     first = _sample(params, config, state0, jnp.zeros(()), jnp.zeros(2))
-    (final, _), traj = jax.lax.scan(out_step, (state0, params.dt), jnp.arange(n_out))
+    hist0 = (jnp.zeros(()), jnp.ones(()))
+    (final, _, _, _), traj = jax.lax.scan(out_step, (state0, state0, params.dt, hist0), jnp.arange(n_out))
+    final = dataclasses.replace(final, t=jnp.asarray(t_stop, final.t.dtype))
     return _prepend(first, traj, final)
 
 
