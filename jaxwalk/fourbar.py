@@ -157,8 +157,10 @@ def knee_curve(phi, p: WalkerParams):
 # coefficients are a fixed linear map of the linkage at the 64 Chebyshev nodes, so they stay
 # differentiable in b1..b4, theta_bf, while derivatives in phi (mass matrix, velocity terms, Newton
 # Jacobians) differentiate a cosine series instead of three levels of atan2 / acos geometry: the
-# compiled four-bar acceleration shrinks from 2.7x to 1.45x the pin's (optimized HLO lines).
-SERIES_TERMS = 56
+# compiled four-bar acceleration shrinks from 2.7x to 1.45x the pin's (optimized HLO lines). 56 terms
+# pass the tests above but leave a tail of 2e-12 at a corner of optimize's DesignBounds; 48 fail the
+# third-derivative test at b3 x 1.3 (3.8e-8 > 1e-8).
+SERIES_TERMS = 64
 _SERIES_LO, _SERIES_HI = (math.radians(a) for a in PHI_RANGE_DEG)
 _SERIES_THETA = np.pi * (np.arange(SERIES_TERMS) + 0.5) / SERIES_TERMS  # Chebyshev nodes (first kind)
 _SERIES_NODES = _SERIES_LO + 0.5 * (np.cos(_SERIES_THETA) + 1.0) * (_SERIES_HI - _SERIES_LO)

@@ -449,14 +449,14 @@ def test_comparison_table_formats_integer_and_missing_values():
     assert "| impact objective: smooth peak F_n [W] | 9.8153 | - |" in table
 
 
+@pytest.mark.slow
 def test_short_optimisation_run_lowers_the_impact(fourbar, tmp_path):
-    """The issue's CI run: two Adam iterations of the real loop on the four-bar walker lower the
-    impact objective (w_efficiency = w_clearance = 0, rho_gradient off: the gradient is then the
-    whole gradient of the objective, the stability penalty being zero at rho ~ 0.56 < rho_max). The
-    cheapest value-and-gradient program (no spectral-radius tangents) still compiles for ~5 min on
-    the 2-core CPU. Measured alone in pytest, one other job running: 577 s; before that in a cold
-    cache with two other jobs: first iteration 399 s, second 89 s, impact 9.8153 -> 9.7378 W, and a
-    third Adam step (lr 0.25) lost the gait (residual 0.028), which is why the run stops at two."""
+    """Two Adam iterations of the real loop on the four-bar walker lower the impact objective
+    (w_efficiency = w_clearance = 0, rho_gradient off: the gradient is then the whole gradient of the
+    objective, the stability penalty being zero at rho ~ 0.56 < rho_max). Slow: measured alone on one
+    core of the 2-core CPU, cold cache, 47 s of fixture and 500 s of test (the value-and-gradient
+    program's compile and two iterations); a third Adam step (lr 0.25) lost the gait (residual 0.028),
+    which is why the run stops at two."""
     base, config, par, _, x0 = fourbar
     spec = ObjectiveSpec.make(w_efficiency=0.0, w_clearance=0.0)
     settings = loop.LoopSettings(max_iters=2, patience=10, rho_gradient=False)
