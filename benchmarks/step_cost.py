@@ -64,6 +64,7 @@ def _flops(jax, f, *args) -> float:
 
 def _loop_time(jax, f, q, qd, n: int, repeats: int = 5) -> float:
     """Seconds per evaluation of ``f(q, qd) -> (out6, ...)`` inside a fori_loop of n evaluations."""
+
     def run(q, qd):
         def body(_, c):
             a = f(c[0], c[1])
@@ -131,7 +132,8 @@ def measure(args) -> dict:
             r[name] = dict(
                 flops=_flops(jax, f, q, qd),
                 single_s=_loop_time(jax, f, q, qd, args.evals),
-                batched_s=_loop_time(jax, jax.vmap(f), qb, qdb, max(args.evals // args.batch, 20)) / args.batch,
+                batched_s=_loop_time(jax, jax.vmap(f), qb, qdb, max(args.evals // args.batch, 20))
+                / args.batch,
             )
         n_out = int(round(args.walk_seconds / OUT_DT))
         walk = jax.jit(lambda p, s: simulate_adaptive(p, s, cfg, n_out, OUT_DT))  # noqa: B023
@@ -164,7 +166,9 @@ def _child(rev: str, args) -> dict:
     """The measurements of git revision ``rev`` in a child process (a temporary worktree)."""
     with tempfile.TemporaryDirectory(prefix="jw-step-cost-") as tmp:
         wt = Path(tmp) / "tree"
-        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "-q", "--detach", str(wt), rev], check=True)
+        subprocess.run(
+            ["git", "-C", str(REPO), "worktree", "add", "-q", "--detach", str(wt), rev], check=True
+        )
         try:
             cmd = [sys.executable, __file__, "--json", "--src", str(wt), *_shared_flags(args)]
             env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
@@ -204,7 +208,9 @@ def report(new: dict, old: dict | None, args, rev: str | None) -> str:
                 rows.append(_row(f"{knee} {name}: {label}", n[name][key], o and o[name][key], scale, fmt))
             gf = n[name]["flops"] / n[name]["single_s"] / 1e9
             gfo = o and o[name]["flops"] / o[name]["single_s"] / 1e9
-            rows.append([f"{knee} {name}: GFLOP/s, 1 walker", f"{gf:.2f}"] + ([f"{gfo:.2f}", "-"] if o else []))
+            rows.append(
+                [f"{knee} {name}: GFLOP/s, 1 walker", f"{gf:.2f}"] + ([f"{gfo:.2f}", "-"] if o else [])
+            )
         w, wo = n["walk"], o and o["walk"]
         for key, label, scale, fmt in (
             ("compile_s", f"walk {args.walk_seconds:g} s: cold compile [s]", 1.0, "{:.1f}"),
@@ -218,7 +224,9 @@ def report(new: dict, old: dict | None, args, rev: str | None) -> str:
             rows.append(_row(f"{knee} {label}", w[key], wo and wo[key], scale, fmt))
         extra = f"{w['rejected']} rejected, {w['heel_strikes']} heel strikes, status {w['status']}"
         if wo:
-            extra += f" | old: {wo['rejected']} rejected, {wo['heel_strikes']} heel strikes, status {wo['status']}"
+            extra += (
+                f" | old: {wo['rejected']} rejected, {wo['heel_strikes']} heel strikes, status {wo['status']}"
+            )
         rows.append([f"{knee} walk", extra])
     for knee_pair in (("acceleration", "single_s"), ("acceleration", "batched_s"), ("walk", "per_step_s")):
         ratio = new["fourbar"][knee_pair[0]][knee_pair[1]] / new["pin"][knee_pair[0]][knee_pair[1]]
