@@ -196,7 +196,7 @@ def _row(label, new, old, unit_scale, fmt):
 
 def report(new: dict, old: dict | None, args, rev: str | None) -> str:
     head = ["quantity", "this tree"] + ([rev, "old / new"] if old is not None else [])
-    rows = []
+    rows, notes = [], []
     for knee in KNEES:
         n, o = new[knee], (old or {}).get(knee)
         for name in ("acceleration", "stiff_jacobian"):
@@ -227,13 +227,13 @@ def report(new: dict, old: dict | None, args, rev: str | None) -> str:
             extra += (
                 f" | old: {wo['rejected']} rejected, {wo['heel_strikes']} heel strikes, status {wo['status']}"
             )
-        rows.append([f"{knee} walk", extra])
+        notes.append(f"{knee} walk: {extra}")
     for knee_pair in (("acceleration", "single_s"), ("acceleration", "batched_s"), ("walk", "per_step_s")):
         ratio = new["fourbar"][knee_pair[0]][knee_pair[1]] / new["pin"][knee_pair[0]][knee_pair[1]]
         rows.append([f"four-bar / pin: {knee_pair[0]} {knee_pair[1]}", f"{ratio:.2f}"])
     width = [max(len(r[i]) for r in rows + [head] if i < len(r)) for i in range(len(head))]
     lines = ["  ".join(c.ljust(width[i]) for i, c in enumerate(r)) for r in [head] + rows]
-    return "\n".join(lines)
+    return "\n".join(lines + notes)
 
 
 def main(argv=None) -> int:
