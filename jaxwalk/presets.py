@@ -66,10 +66,10 @@ CONTACT_DEFAULTS = dict(
     scuff_width=0.01,
 )
 KNEE_SMOOTHING_DEFAULTS = dict(knee_width=1.0e-4, knee_torque_width=1.0e-2)
-# adaptive steps (stiffly filtered error estimate, jaxwalk.simulate): at 1e-4 the GRF peak of a 1.6 s walk is
-# within 8e-5 (pin) / 9e-5 (four-bar) of the dt = 1.25e-5 fixed-step reference and the hip within 0.4 / 2 um
-# (benchmarks/integrator.py); dt_max = 2e-2 would save another 20 % of the steps but loses 30 um of hip
-# position
+# adaptive steps (stiffly filtered error estimate, jaxwalk.simulate): at 1e-4 the pin walker's GRF peak over
+# 1.6 s is within 2.0e-4 of the dt = 1.25e-5 fixed-step reference and its hip within 0.9 um; 1e-6 gives
+# 1.4e-5 and 0.02 um at 1.8x the cost (benchmarks/integrator.py); dt_max = 2e-2 would save another 20 % of
+# the steps but loses 30 um of hip position
 ADAPTIVE_DEFAULTS = dict(rtol=1e-4, atol=1e-4, dt_min=1e-6, dt_max=5e-3)
 DT_DEFAULT = 1.0e-4  # fixed-step runs: dt = 4e-4 falls, 2e-4 has Newton failures at heel strike
 
