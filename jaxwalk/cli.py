@@ -214,7 +214,7 @@ def _add_walk(subparsers) -> None:
         "A walker that falls is a result (exit status 0); bad input exits with status 2.",
         examples=(
             "jaxwalk walk --knee pin --steps 10 --out out/walk_pin",
-            "jaxwalk walk --set B --slope -0.8 --param k_knee=150 --param theta_bf_deg=20 --kneecap paper",
+            "jaxwalk walk --set B --param k_knee=150 --param theta_bf_deg=20 --kneecap push-only",
         ),
     )
     parser.add_argument("--knee", choices=(*WALK_KNEES, "both"), default="both", help="knee(s) (both)")
@@ -308,6 +308,7 @@ def _run_walk(args: argparse.Namespace) -> int:
             param_set=args.param_set,
             param=list(args.param),
             kneecap_pull=config.kneecap_pull,
+            scuff_gate=config.scuff_gate,
             jaxwalk_version=jaxwalk.__version__,
             git_revision=git_revision(),
             params=p.to_dict(),

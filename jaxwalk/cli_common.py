@@ -8,8 +8,9 @@ walker options, defined once here by :func:`add_walker_options`:
   and in the units of the sweep's axes (:func:`jaxwalk.sweep_spec.axis_target`: SI units, ``*_deg``
   for an angle field in degrees, ``v1,v2,...`` for a vector field); an unknown name suggests the
   nearest ones. On ``sweep`` a list or range (``v1,v2,...``, ``start:stop:num``) sweeps the field;
-* ``--kneecap paper|push-only``: the kneecap law, :attr:`WalkerConfig.kneecap_pull` True / False (the
-  default is :class:`~jaxwalk.params.WalkerConfig`'s).
+* ``--kneecap paper|push-only``: the kneecap law (:data:`KNEECAP_LAWS`): the paper's
+  (``kneecap_pull=True``, :class:`~jaxwalk.params.WalkerConfig`'s default) or push-only with the
+  scuffing gate (``kneecap_pull=False, scuff_gate=True``).
 
 Bad input is found before anything is compiled: every handler checks its flags first (the
 ``check_*`` helpers raise :class:`BadInput` with a message naming the flag), creates its output
@@ -31,8 +32,12 @@ from pathlib import Path
 from jaxwalk import presets
 from jaxwalk.params import WalkerConfig, WalkerParams
 
-#: --kneecap choices -> WalkerConfig.kneecap_pull
-KNEECAP_LAWS = {"paper": True, "push-only": False}
+#: --kneecap choices -> WalkerConfig fields: the paper's law (the default walker), or push-only with the
+#: scuffing gate its four-bar swing foot needs (it grazes the ground and trips without it)
+KNEECAP_LAWS = {
+    "paper": dict(kneecap_pull=True, scuff_gate=False),
+    "push-only": dict(kneecap_pull=False, scuff_gate=True),
+}
 _FOURBAR_FIELDS = ("b1", "b2", "b3", "b4", "l_1t", "l_3f", "theta_bf", "theta_bt")
 
 
@@ -144,9 +149,9 @@ def make_out_dir(path, flag: str = "--out") -> Path:
 
 
 def default_kneecap() -> str:
-    """The --kneecap choice that :class:`WalkerConfig`'s default ``kneecap_pull`` corresponds to."""
-    pull = {f.name: f.default for f in dataclasses.fields(WalkerConfig)}["kneecap_pull"]
-    return next(name for name, v in KNEECAP_LAWS.items() if v == pull)
+    """The --kneecap choice that :class:`WalkerConfig`'s defaults correspond to."""
+    defaults = {f.name: f.default for f in dataclasses.fields(WalkerConfig)}
+    return next(name for name, kw in KNEECAP_LAWS.items() if all(defaults[k] == v for k, v in kw.items()))
 
 
 def add_set_option(parser: argparse.ArgumentParser, default: str | None = "A") -> None:
@@ -191,7 +196,8 @@ def add_walker_options(parser: argparse.ArgumentParser, *, sweep: bool = False) 
         choices=tuple(KNEECAP_LAWS),
         default=None,
         help="kneecap law: paper (the paper's and lab's: the damper may pull while the knee leaves the "
-        f"stop) or push-only (torque clamped at zero); default {default_kneecap()}",
+        "stop) or push-only (torque clamped at zero, with the swing-foot scuffing gate); "
+        f"default {default_kneecap()}",
     )
 
 
@@ -266,9 +272,9 @@ def walker_params(args, slope_deg: float = -1.0, forbid=None) -> tuple[WalkerPar
 
 
 def walker_config(args, knee: str, **kw) -> WalkerConfig:
-    """``WalkerConfig(knee=knee, kneecap_pull=...)`` from ``args.kneecap`` (None: the default law)."""
+    """``WalkerConfig(knee=knee, ...)`` with ``args.kneecap``'s law (:data:`KNEECAP_LAWS`; None: default)."""
     if getattr(args, "kneecap", None) is not None:
-        kw["kneecap_pull"] = KNEECAP_LAWS[args.kneecap]
+        kw.update(KNEECAP_LAWS[args.kneecap])
     return WalkerConfig(knee=knee, **kw)
 
 

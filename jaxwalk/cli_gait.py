@@ -27,7 +27,7 @@ def add_gait(subparsers) -> None:
         "write gait_<knee>.json into --out. Exit status 1 if Newton did not converge, 2 on bad input.",
         examples=(
             "jaxwalk gait --knee pin --slope -0.8",
-            "jaxwalk gait --knee both --set B --param c_knee=8 --kneecap paper --out out/gait_B",
+            "jaxwalk gait --knee both --set B --param c_knee=8 --kneecap push-only --out out/gait_B",
         ),
     )
     parser.add_argument("--knee", choices=(*GAIT_KNEES, "both"), default="pin", help="knee(s) (pin)")
@@ -112,6 +112,7 @@ def run_gait(args: argparse.Namespace) -> int:
             param_set=args.param_set,
             param=list(args.param),
             kneecap_pull=cfg.kneecap_pull,
+            scuff_gate=cfg.scuff_gate,
         )
         print_summary(s)
         with atomic(out / f"gait_{knee}.json") as tmp:

@@ -27,7 +27,7 @@ def add_reproduce(subparsers) -> None:
         "and their agreement for every claim. --quick is a reduced-resolution smoke run (CI).",
         examples=(
             "jaxwalk reproduce --quick --out out/reproduce_quick",
-            "jaxwalk reproduce --kneecap paper --param k_knee=150 --out out/reproduce_paper_law",
+            "jaxwalk reproduce --kneecap push-only --param k_knee=150 --out out/reproduce_push_only",
         ),
     )
     parser.add_argument(
@@ -62,6 +62,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
         fig7,
         fig8,
         knee_numbers,
+        kneecap_text,
         periodic_numbers,
         report_rows,
         settings,
@@ -105,11 +106,17 @@ def run_reproduce(args: argparse.Namespace) -> int:
         device=f"{jax.devices()[0].platform} x{jax.device_count()}",
         version=jaxwalk.__version__,
         git_revision=git_revision(),
+        kneecap_law=kneecap_text(config),
     )
     rows = report_rows(r)
     with atomic(out / "REPORT.md") as tmp:
         write_report(tmp, r, rows)
-    walker = dict(param_set=args.param_set, param=list(args.param), kneecap_pull=config.kneecap_pull)
+    walker = dict(
+        param_set=args.param_set,
+        param=list(args.param),
+        kneecap_pull=config.kneecap_pull,
+        scuff_gate=config.scuff_gate,
+    )
     with atomic(out / "report.json") as tmp:
         tmp.write_text(
             json.dumps(dict(rows=rows, wall_s=r["wall_s"], quick=args.quick, walker=walker), indent=1)

@@ -72,7 +72,7 @@ def add_sweep(subparsers) -> None:
         "TOML format.",
         examples=(
             "jaxwalk sweep --knee pin --param slope_deg=-0.5:-1.5:5 --param k_knee=150,190 --steps 10",
-            "jaxwalk sweep examples/sweep_slopes.toml --set B --param c_knee=8 --kneecap paper --out out/s",
+            "jaxwalk sweep examples/sweep_slopes.toml --param c_knee=8 --kneecap push-only --out out/s",
         ),
     )
     parser.add_argument("config", nargs="?", type=Path, help="TOML file describing the sweep (optional)")
@@ -201,7 +201,7 @@ def build_sweep(cfg: dict):
     from jaxwalk import presets, sweep
     from jaxwalk.params import WalkerConfig
 
-    kw = {} if cfg.get("kneecap") is None else dict(kneecap_pull=cc.KNEECAP_LAWS[cfg["kneecap"]])
+    kw = {} if cfg.get("kneecap") is None else dict(cc.KNEECAP_LAWS[cfg["kneecap"]])
     config = WalkerConfig(knee=cfg["knee"], **kw)
     if cfg["param_set"] not in presets.LAB_FACTORS:
         raise ValueError(f"param_set must be one of {sorted(presets.LAB_FACTORS)}, got {cfg['param_set']!r}")

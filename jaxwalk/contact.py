@@ -3,10 +3,12 @@
 Kneecap (one-sided viscoelastic stop on theta_k < 0, both knees): with the smooth penetration
 ``pen = w softplus(-theta_k / w)`` and the engagement gate ``s = sigmoid(-theta_k / w)``,
 
-    tau = s * wt * softplus((k pen - c s theta_k_dot) / wt)     (>= 0: it pushes, never pulls).
+    tau = s * (k pen - c s theta_k_dot)                         (the paper's law, the default),
+    tau = s * wt * softplus((k pen - c s theta_k_dot) / wt)     (push-only: >= 0, it never pulls).
 
-The lab's code lets its damper pull while the knee leaves the stop (tau = k pen - c theta_k_dot can be
-negative); here the torque is clamped at zero, so a fast-leaving knee separates from the stop.
+The paper's (and the lab's) law lets the damper pull while the knee leaves the stop
+(``WalkerConfig.kneecap_pull=True``); the push-only variant clamps the torque at zero, so a
+fast-leaving knee separates from the stop.
 
 Ground (Hunt-Crossley on the foot's lowest point, y = 0 is the ground):
 
@@ -15,12 +17,13 @@ Ground (Hunt-Crossley on the foot's lowest point, y = 0 is the ground):
 
 with (v_t, v_n) the velocity of the foot's *material* point at contact.
 
-Swing-foot scuffing is ignored, as in the rigid model's event logic (a foot can only strike after its
-knee has extended; Garcia et al. 1998 and McGeer ignore scuffing the same way): each foot's contact
-force is multiplied by ``sigmoid((scuff_angle - theta_k) / scuff_width)``, i.e. it is off while that
-leg's knee is flexed by more than ``scuff_angle``. The stance leg's knee rests in the kneecap
-(theta_k <= 0), so stance and heel strike are untouched. Without it the default 4B walker's swing foot
-(clearance about 1 mm in the rigid gait) grazes the ground at the second step and trips.
+Optionally (``WalkerConfig.scuff_gate``, off by default) swing-foot scuffing is ignored, as in the
+rigid model's event logic (a foot can only strike after its knee has extended; Garcia et al. 1998 and
+McGeer ignore scuffing the same way): each foot's contact force is multiplied by
+``sigmoid((scuff_angle - theta_k) / scuff_width)``, i.e. it is off while that leg's knee is flexed by
+more than ``scuff_angle``. The stance leg's knee rests in the kneecap (theta_k <= 0), so stance and heel
+strike are untouched. With the paper's kneecap law the swing feet clear the ground and the gate changes
+nothing measurable; the push-only four-bar walker's swing foot grazes the ground and trips without it.
 
 F_n >= 0 always and vanishes with the penetration; the friction is regularised Coulomb. The softplus
 arguments are floored before the fractional power (a ``safe power``) so that no derivative is NaN
@@ -43,13 +46,13 @@ def _softpos(x, w):
     return w * jax.nn.softplus(x / w)
 
 
-def kneecap_torque(theta_k, theta_k_dot, p: WalkerParams, pull: bool = False):
-    """Kneecap torque on theta_k [N m] (>= 0) and its conservative part -d(kneecap_energy)/d theta_k.
+def kneecap_torque(theta_k, theta_k_dot, p: WalkerParams, pull: bool = True):
+    """Kneecap torque on theta_k [N m] and its conservative part -d(kneecap_energy)/d theta_k.
 
     The conservative part is exactly the derivative of :func:`kneecap_energy`, so that the energy
     bookkeeping (dissipated power = -(tau - elastic) * theta_k_dot) balances to integration error.
-    ``pull=True`` drops the push-only clamp, as the lab's code does: the damper may then pull the knee
-    back towards the stop while it leaves (for comparison runs only).
+    ``pull=True`` (the paper's and the lab's law, :class:`WalkerConfig`'s default) lets the damper pull
+    the knee back towards the stop while it leaves; ``pull=False`` clamps the torque at zero (>= 0).
     """
     pen = _softpos(-theta_k, p.knee_width)
     gate = jax.nn.sigmoid(-theta_k / p.knee_width)  # = -d pen / d theta_k
@@ -121,8 +124,9 @@ def generalized_forces(q, qd, p: WalkerParams, config: WalkerConfig):
     if config.contact:
         jac, pos, vel = contact_state(q, qd, p, knee)
         grf, f_el = jax.vmap(lambda y, v: ground_force(y, v, p))(pos[:, 1], vel)
-        gate = jax.nn.sigmoid((p.scuff_angle - q[jnp.array([3, 5])]) / p.scuff_width)
-        grf, f_el = grf * gate[:, None], f_el * gate
+        if config.scuff_gate:
+            gate = jax.nn.sigmoid((p.scuff_angle - q[jnp.array([3, 5])]) / p.scuff_width)
+            grf, f_el = grf * gate[:, None], f_el * gate
         Q = Q + jnp.einsum("fi,fij->j", grf, jac)
         p_diss = p_diss - jnp.sum((grf[:, 1] - f_el) * vel[:, 1] + grf[:, 0] * vel[:, 0])
     return Q, dict(grf=grf, knee_torque=tau, contact_pos=pos, contact_vel=vel, p_diss=p_diss)

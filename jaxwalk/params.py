@@ -127,7 +127,14 @@ class WalkerConfig:
             flagged as an integrator failure).
         contact: ground contact on (tests switch it off to check energy conservation).
         kneecap: kneecaps on.
-        kneecap_pull: let the kneecap damper pull, as the lab's code does (default False: push-only).
+        kneecap_pull: the kneecap law. True (default): the paper's and the lab's law, whose damper may
+            pull while the knee leaves its stop; False: push-only (the torque clamped at zero).
+        scuff_gate: switch a foot's ground contact off while its knee is flexed beyond
+            ``WalkerParams.scuff_angle`` (swing-foot scuffing ignored, as rigid walkers' event logic
+            does). Off by default: with the paper's kneecap law the swing feet clear the ground
+            (3-4.5 mm at -1 deg) and the gate changes period, speed and step length by < 1e-4
+            relative (docs/model.md). The push-only walker needs it: its four-bar swing foot grazes
+            the ground and trips without it.
     """
 
     knee: KneeKind = "fourbar"
@@ -139,7 +146,8 @@ class WalkerConfig:
     max_steps_per_output: int = 4000
     contact: bool = True
     kneecap: bool = True
-    kneecap_pull: bool = False
+    kneecap_pull: bool = True
+    scuff_gate: bool = False
 
     def __post_init__(self):
         if self.knee not in ("pin", "fourbar"):

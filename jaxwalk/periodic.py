@@ -23,7 +23,7 @@ from jaxwalk import step_map as sm
 from jaxwalk.initial import initial_state
 from jaxwalk.limit_cycle import find_fixed_point
 from jaxwalk.params import WalkerConfig, WalkerParams
-from jaxwalk.simulate import make_state, simulate
+from jaxwalk.simulate import describe_status, make_state, simulate
 from jaxwalk.validate import validate
 
 TOL = 1e-11  # Newton stops once max |P(x) - x| is below this
@@ -198,9 +198,11 @@ def section_guess(p: WalkerParams, config: WalkerConfig, settle_s: float = SETTL
     st = np.asarray(tr.status)
     y, t = np.asarray(tr.contact_pos[:, :, 1]) - float(sm.section_height(p)), np.asarray(tr.t)
     if st[-1] != 0 and (st[-1] & ~1):
-        raise ValueError(f"no periodic gait guess: the walker fell while settling ({st[-1]})")
+        why = describe_status(int(st[-1]))
+        raise ValueError(f"no periodic gait guess: the walker fell while settling ({why})")
     knee = np.asarray(tr.q)[:, [3, 5]]
-    armed = knee < float(p.scuff_angle)  # contact switched on (see jaxwalk.step_map)
+    # contact switched on (see jaxwalk.step_map)
+    armed = knee < float(p.scuff_angle) if config.scuff_gate else np.ones_like(knee, bool)
     hits = [
         (i, f)
         for f in (0, 1)

@@ -429,6 +429,12 @@ def report_rows(r: dict) -> list[dict]:
     return rows
 
 
+def kneecap_text(config) -> str:
+    """The kneecap law and scuffing gate of ``config`` in words (the report's walker line)."""
+    law = "the paper's kneecap law" if config.kneecap_pull else "push-only kneecap"
+    return law + (" with the swing-foot scuffing gate" if config.scuff_gate else "")
+
+
 def write_report(path: Path, r: dict, rows: list[dict]) -> None:
     """REPORT.md: the claim table, then the numbers behind it."""
     lines = [
@@ -437,7 +443,8 @@ def write_report(path: Path, r: dict, rows: list[dict]) -> None:
         f"Run: `jaxwalk reproduce{' --quick' if r['quick'] else ''}`, {r['date']}, {r['wall_s']:.0f} s on "
         f"{r['device']}; jaxwalk {r['version']} ({r['git_revision'] or 'no git revision'}).",
         "Default walker: the lab's set A scaled to 6 kg and 0.6 m, Table I knee, compliant Hunt-Crossley "
-        "contact, push-only kneecap (docs/model.md). Agreement: yes / partly / no / not computed.",
+        f"contact, {r.get('kneecap_law', 'WalkerConfig default kneecap')} (docs/model.md). Agreement: yes / "
+        "partly / no / not computed.",
         "",
         "| claim | paper | jaxwalk | agreement | why they differ |",
         "|---|---|---|---|---|",

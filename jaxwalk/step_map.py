@@ -1,15 +1,15 @@
 """The walker's step-to-step (Poincare) map on the touchdown section, for periodic gaits.
 
-Section: the instant the swing foot's lowest point descends through the section height
-``SECTION_WIDTHS * pen_width`` (0.2 mm for the defaults) with its contact switched on (its knee
-extended below ``scuff_angle``): just before heel strike, where the smoothed ground force is still
-3e-14 N, so the section is a smooth event of the smooth free-swing motion. At y = 0 the softplus ramp
-of the force is already steep (0.2 N and rising e-fold per 7 um): a section there made the map rough
-in the parameters at the 1e-9 s level (measured: cubic fits of the swing knee's velocity at the
+Section: the instant the swing foot's lowest point descends through the section height ``SECTION_WIDTHS
+* pen_width`` (0.2 mm for the defaults) with its contact switched on (with ``WalkerConfig.scuff_gate``:
+its knee extended below ``scuff_angle``): just before heel strike, where the smoothed ground force is
+still 3e-14 N, so the section is a smooth event of the smooth free-swing motion. At y = 0 the softplus
+ramp of the force is already steep (0.2 N and rising e-fold per 7 um): a section there made the map
+rough in the parameters at the 1e-9 s level (measured: cubic fits of the swing knee's velocity at the
 touchdown over slopes 2e-6 rad apart left 6.7e-6 rad/s residuals, against 5e-13 rad/s ten samples
-earlier), too rough for central differences. The four-bar walker's swing foot passes a fraction of a
-millimetre below ground level mid-swing, while its flexed knee keeps its contact off: that crossing
-is not a touchdown.
+earlier), too rough for central differences. The push-only four-bar walker's swing foot passes a
+fraction of a millimetre below ground level mid-swing, while its flexed knee keeps its contact off (the
+scuffing gate): that crossing is not a touchdown.
 
 Reduced state on the section, legs relabelled so that leg 1 is the one touching down:
 ``x = [theta_1f, theta_1k, theta_2f, theta_2k, xd_h, yd_h, theta_1f', theta_1k', theta_2f', theta_2k']``.
@@ -187,9 +187,10 @@ def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAM
     y_sec = section_height(p)
     lp = jax.vmap(lambda qq: lowest_points(qq, p, knee))(traj.q)  # (n + 1, 2, 2)
     y = lp[:, 1, 1] - y_sec
-    # a touchdown needs the swing foot's contact switched on (its knee extended below scuff_angle):
-    # the four-bar walker's swing foot dips below ground level mid-swing while its knee is flexed
-    armed = traj.q[1:, 5] < p.scuff_angle
+    # with the scuffing gate, a touchdown needs the swing foot's contact switched on (its knee extended
+    # below scuff_angle): the push-only four-bar walker's swing foot dips below ground level mid-swing
+    # while its knee is flexed
+    armed = traj.q[1:, 5] < p.scuff_angle if config.scuff_gate else True
     cross = (traj.t[:-1] > T_MIN) & (y[:-1] > 0) & (y[1:] <= 0) & armed
     found = jnp.any(cross)
     k = jnp.argmax(cross)

@@ -137,8 +137,11 @@ def _field(q, qd, p: WalkerParams, config: WalkerConfig, with_jacobian: bool):
     if config.contact:
         force = lambda y, v: contact.ground_force(y, v, p)  # noqa: E731
         g_raw, f_el = jax.vmap(force)(pos[:, 1], vel)
-        gate_fn = lambda a: jax.nn.sigmoid((p.scuff_angle - a) / p.scuff_width)  # noqa: E731
-        gate, dgate = jax.jvp(gate_fn, (phi,), (jnp.ones(2),))
+        if config.scuff_gate:
+            gate_fn = lambda a: jax.nn.sigmoid((p.scuff_angle - a) / p.scuff_width)  # noqa: E731
+            gate, dgate = jax.jvp(gate_fn, (phi,), (jnp.ones(2),))
+        else:
+            gate, dgate = jnp.ones(2), zero2
         grf, f_el = g_raw * gate[:, None], f_el * gate
         r_hip = r_hip + jnp.sum(grf, axis=0)
         r_ang = r_ang + jnp.sum(jf * grf[:, :, None], axis=1)

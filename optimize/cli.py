@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 DEFAULTS = {
-    "walker": {"param_set": "A", "slope_deg": -1.0, "guess_from_deg": None},
+    "walker": {"param_set": "A", "slope_deg": -1.0, "guess_from_deg": None, "kneecap": "paper"},
     "bounds": {},
     "objective": {},
     "loop": {},
@@ -89,8 +89,12 @@ def run_from_settings(cfg: dict, stream=None) -> dict:
     w = cfg["walker"]
     if w["param_set"] not in LAB_FACTORS:
         raise ValueError(f"[walker] param_set must be one of {sorted(LAB_FACTORS)}, got {w['param_set']!r}")
+    if w["kneecap"] not in ("paper", "push-only"):
+        raise ValueError(f"[walker] kneecap must be 'paper' or 'push-only', got {w['kneecap']!r}")
     base = default_params(float(w["slope_deg"]), w["param_set"])
-    config = WalkerConfig(knee="fourbar")
+    from jaxwalk.cli_common import KNEECAP_LAWS
+
+    config = WalkerConfig(knee="fourbar", **KNEECAP_LAWS[w["kneecap"]])
     validate(base, config)  # e.g. a slope out of range: before anything is compiled
     par = make_parametrization(base, DesignBounds(**known(DesignBounds, "bounds")))
     spec = ObjectiveSpec.make(**known(ObjectiveSpec, "objective"))
@@ -197,6 +201,8 @@ def _check_walker(cfg: dict, args) -> None:
     w = cfg["walker"]
     if w["param_set"] not in LAB_FACTORS:
         raise cc.BadInput(f"[walker] param_set must be one of {sorted(LAB_FACTORS)}, got {w['param_set']!r}")
+    if w.get("kneecap", "paper") not in cc.KNEECAP_LAWS:
+        raise cc.BadInput(f"[walker] kneecap must be one of {sorted(cc.KNEECAP_LAWS)}, got {w['kneecap']!r}")
     slope = f"--slope-deg {args.slope_deg:g}" if args.slope_deg is not None else "[walker] slope_deg"
     cc.check_walker(default_params(float(w["slope_deg"]), w["param_set"]), WalkerConfig(), {"slope": slope})
 

@@ -107,10 +107,14 @@ def test_walker_options_map_to_params_and_config():
     assert float(p.c_knee) == float(base.c_knee) and float(p.slope) == float(base.slope)
     assert blame == {"k_knee": "--param k_knee=150", "theta_bf": "--param theta_bf_deg=20"}
     assert cc.walker_config(args, "pin").kneecap_pull is True
-    # no --kneecap: WalkerConfig's default, whatever it is
+    assert cc.walker_config(args, "pin").scuff_gate is False
+    push = cli.build_parser().parse_args(["walk", "--kneecap", "push-only"])
+    pc = cc.walker_config(push, "pin")
+    assert (pc.kneecap_pull, pc.scuff_gate) == (False, True)
+    # no --kneecap: WalkerConfig's default (the paper's law)
     default = cli.build_parser().parse_args(["gait"])
-    assert cc.walker_config(default, "pin").kneecap_pull == WalkerConfig().kneecap_pull
-    assert cc.KNEECAP_LAWS[cc.default_kneecap()] == WalkerConfig().kneecap_pull
+    assert cc.walker_config(default, "pin") == WalkerConfig(knee="pin")
+    assert cc.default_kneecap() == "paper"
 
 
 def test_python_dash_m_entry_point(tmp_path):

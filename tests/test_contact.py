@@ -13,15 +13,29 @@ REST_RTOL = 0.01  # settled penetration vs (m g / k)^(2/3): issue requirement (1
 LEAK_TOL = 1e-6  # [N m] / [N]: kneecap torque with the knee flexed, contact force above the ground
 
 
-def test_kneecap_never_pulls_and_is_off_when_flexed():
+def test_push_only_kneecap_never_pulls_and_is_off_when_flexed():
     p = default_params()
     th, thd = jnp.meshgrid(jnp.linspace(-0.1, 0.1, 81), jnp.linspace(-50.0, 50.0, 81))
-    tau, _ = contact.kneecap_torque(th, thd, p)
+    tau, _ = contact.kneecap_torque(th, thd, p, pull=False)
     assert float(tau.min()) >= 0.0
     assert float(jnp.max(jnp.where(th > 0.005, tau, 0.0))) < LEAK_TOL
     # engaged and at rest: the linear spring k * |theta_k|
-    t, _ = contact.kneecap_torque(jnp.array(-0.01), jnp.array(0.0), p)
+    t, _ = contact.kneecap_torque(jnp.array(-0.01), jnp.array(0.0), p, pull=False)
     np.testing.assert_allclose(t, float(p.k_knee) * 0.01, rtol=1e-3)
+
+
+def test_paper_kneecap_law_is_the_default_and_its_damper_pulls():
+    """The paper's law (the default): tau = k pen - c theta_k_dot once engaged, < 0 when leaving fast."""
+    from jaxwalk.params import WalkerConfig
+
+    assert WalkerConfig().kneecap_pull is True and WalkerConfig().scuff_gate is False
+    p = default_params()
+    th, thd = jnp.array(-0.01), jnp.array(5.0)  # engaged (1e-2 rad >> knee_width), leaving the stop
+    tau, el = contact.kneecap_torque(th, thd, p)
+    np.testing.assert_allclose(tau, float(p.k_knee) * 0.01 - float(p.c_knee) * 5.0, rtol=1e-3)
+    assert float(tau) < 0.0 < float(el)
+    th, thd = jnp.meshgrid(jnp.linspace(0.005, 0.1, 20), jnp.linspace(-50.0, 50.0, 21))
+    assert float(jnp.max(jnp.abs(contact.kneecap_torque(th, thd, p)[0]))) < LEAK_TOL  # off when flexed
 
 
 def test_ground_force_never_negative_and_zero_above_ground():

@@ -284,7 +284,9 @@ def fourbar():
     from jaxwalk.presets import default_params
 
     base = default_params(-1.0)
-    config = WalkerConfig(knee="fourbar")
+    # the push-only walker of the documented runs (examples/optimize.toml, docs/optimize.md), whose
+    # figures the regression pins below come from; the objectives' gradients do not depend on the law
+    config = WalkerConfig(knee="fourbar", kneecap_pull=False, scuff_gate=True)
     par = make_parametrization(base)
     spec = ObjectiveSpec.make()
     x0 = gait_guess(base, config)
