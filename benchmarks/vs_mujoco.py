@@ -448,8 +448,11 @@ def kneecap_law_deviation(rec: dict, p: WalkerParams) -> tuple[float, float]:
 
 
 def run_jaxwalk(p: WalkerParams, s0, t_final: float, repeats: int = REPEATS):
-    """(compile + first run [s], median wall [s], trajectory) of jaxwalk's adaptive ``simulate``."""
-    cfg = WalkerConfig(knee="pin")
+    """(compile + first run [s], median wall [s], trajectory) of jaxwalk's adaptive ``simulate``.
+
+    The push-only kneecap with the scuffing gate: the law a MuJoCo joint limit can express (it only
+    pushes) and the contact switch the MuJoCo loop applies (``--no-scuff-gate`` aside)."""
+    cfg = WalkerConfig(knee="pin", kneecap_pull=False, scuff_gate=True)
 
     def once():
         return jax.block_until_ready(simulate(p, s0, cfg, t_final=t_final, out_dt=OUT_DT))

@@ -336,8 +336,7 @@ def report_rows(r: dict) -> list[dict]:
             why = why if agree == "yes" else why + " The knee transmission changes the swing."
         elif key == "clearance":
             agree = "yes" if 0 < b < a else "partly" if b < a else "no"
-            why = "the four-bar's moving ICR changes the swing leg's effective length; clearances are "
-            why += "fractions of a millimetre."
+            why = "the four-bar's moving ICR changes the swing leg's effective length."
             if b <= 0:
                 why += (
                     " The 4B swing foot passes below ground level: its contact is switched off while its "
