@@ -29,7 +29,7 @@ SCRIPT = REPO_ROOT / "benchmarks" / "vs_mujoco.py"
 KINEMATICS_TOL = 1e-9  # [m] both evaluate the same closed-form positions in float64
 QACC_TOL = 1e-8  # [rad/s^2, m/s^2] Lagrangian (jaxwalk) vs recursive Newton-Euler (MuJoCo), float64
 KNEECAP_REL_TOL = 2e-3  # law + d a / ((1 - d) A0): ~d = 1e-3 of f when the stop drives a free shin
-PERIOD_RANGE = (0.70, 0.77)  # [s] jaxwalk's default walker steps every 0.72-0.76 s (docs/model.md)
+PERIOD_RANGE = (0.70, 0.77)  # [s] the push-only walker (a MuJoCo limit only pushes) steps every 0.72-0.75 s
 COT_REL_TOL = 0.15  # early steps are not yet periodic, so COT is only near sin|slope|
 QUICK_TIMEOUT_S = 300
 
