@@ -4,8 +4,8 @@ Two complementary views, both from -1 deg towards 0:
 
 - **the paper's protocol** (:func:`walk_slopes`): walk ``n_steps`` steps on each slope and count the
   steps walked (``n_steps`` walked = stable). Every slope starts from the periodic gait of the previous
-  (steeper) slope, and all slopes run in one batched call (``jax.vmap`` over the slope leaf and the
-  start state).
+  (steeper) slope, and all slopes run in one compiled call (``lax.map`` over the slope leaf and the
+  start state; ``batched="vmap"`` runs them in lockstep instead, 4.5x slower on one core).
 - **beyond the paper** (:func:`follow_gait`): the periodic gait itself, followed by natural-parameter
   continuation (Newton on the step map from the previous slope's fixed point), with its Floquet
   multipliers, so the loss of stability is located where the largest multiplier leaves the unit
@@ -90,13 +90,24 @@ def follow_gait(p: WalkerParams, config: WalkerConfig, slopes_deg, x0=None, stre
 
 
 @functools.cache
-def _walker(config: WalkerConfig, n_out: int):
-    """jit(vmap) of an adaptive walk over (slope, q0, qd0), compiled once per (config, n_out)."""
+def _walker(config: WalkerConfig, n_out: int, batched: str = "map"):
+    """One compiled program of adaptive walks over (slope, q0, qd0), once per (config, n_out, batched).
+
+    ``batched="map"`` (the default) runs the members one after the other inside the program
+    (``lax.map``): each keeps its own step sizes and takes only the branches it needs. ``"vmap"``
+    runs them in lockstep, every output interval waiting for the slowest member and every
+    ``lax.cond`` fallback computed for all: measured on 17 slopes of 100 steps (the pin walker, one
+    core, quiet machine), the map ran in 46.7 s and vmap in 209.1 s (compile 8.6 s and 13.4 s).
+    """
 
     def one(p, slope, q, qd):
         return simulate_adaptive(p.replace(slope=slope), make_state(q, qd), config, n_out, WALK_OUT_DT)
 
-    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0)))
+    if batched == "vmap":
+        return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0)))
+    if batched != "map":
+        raise ValueError(f"batched must be 'map' or 'vmap', got {batched!r}")
+    return jax.jit(lambda p, slopes, q, qd: jax.lax.map(lambda a: one(p, *a), (slopes, q, qd)))
 
 
 def section_states_to_q(xs, p: WalkerParams, config: WalkerConfig, slopes_deg):
@@ -109,8 +120,10 @@ def section_states_to_q(xs, p: WalkerParams, config: WalkerConfig, slopes_deg):
     return np.stack(qs), np.stack(qds)
 
 
-def walk_slopes(p: WalkerParams, config: WalkerConfig, slopes_deg, q0, qd0, n_steps: int = 100) -> list[dict]:
-    """The paper's protocol: steps walked (out of ``n_steps``) on each slope, batched with vmap.
+def walk_slopes(
+    p: WalkerParams, config: WalkerConfig, slopes_deg, q0, qd0, n_steps: int = 100, batched: str = "map"
+) -> list[dict]:
+    """The paper's protocol: steps walked (out of ``n_steps``) on each slope, in one compiled call.
 
     Args:
         p: parameters (slope replaced per member).
@@ -118,13 +131,15 @@ def walk_slopes(p: WalkerParams, config: WalkerConfig, slopes_deg, q0, qd0, n_st
         q0, qd0: (n, 6) start states (e.g. from :func:`section_states_to_q` of each slope's
             predecessor's periodic gait).
         n_steps: steps to walk; horizon ``n_steps * SECONDS_PER_STEP``.
+        batched: ``"map"`` (members one after the other in one program) or ``"vmap"`` (lockstep):
+            see :func:`_walker`.
     Returns:
         one dict per slope: ``slope_deg``, ``steps`` (walked, capped at ``n_steps``), ``stable``
         (``steps >= n_steps`` and no fall), ``status`` (text: "ok" or why it fell and when).
     """
     slopes = jnp.deg2rad(jnp.asarray(slopes_deg, jnp.float64))
     n_out = int(math.ceil(n_steps * SECONDS_PER_STEP / WALK_OUT_DT))
-    traj = _walker(config, n_out)(p, slopes, jnp.asarray(q0), jnp.asarray(qd0))
+    traj = _walker(config, n_out, batched)(p, slopes, jnp.asarray(q0), jnp.asarray(qd0))
     traj = jax.tree.map(np.asarray, traj)
     out = []
     for i, s in enumerate(np.asarray(slopes_deg, float)):

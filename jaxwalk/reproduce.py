@@ -8,9 +8,11 @@ report row is produced, at reduced resolution):
    5 ms: Figs. 5-6, and the Fig. 7 descriptors averaged over the last 4 [2] complete steps.
 3. Periodic gaits of both walkers at -1 deg (Newton on the step map), Floquet multipliers and the energy
    identity [skipped: the four-bar solver alone compiles for several minutes].
-4. Fig. 8: slope continuation of the periodic gaits (full run) and the paper's protocol, steps walked
-   out of 100 [10] on each slope, all slopes of a knee in one vmapped call, each slope started from the
-   previous slope's periodic gait (full) [from the -1 deg initial state].
+4. Fig. 8: slope continuation of the periodic gaits in 0.05 deg steps from -1 to -0.2 deg (full run:
+   17 slopes; on the 0.2 deg grid of earlier runs the four-bar gait looked lost by -0.2 deg while it
+   is followed, stable, to -0.30 deg) and the paper's protocol, steps walked out of 100 [10] on each
+   slope, all slopes of a knee in one compiled call, each slope started from the previous slope's
+   periodic gait (full) [3 slopes from the -1 deg initial state].
 
 Every row of REPORT.md is built from a measured value; a value that was not computed (``--quick``) says
 so instead of a number. The command (``jaxwalk reproduce``: flags, checks) is :mod:`jaxwalk.cli_reproduce`;
@@ -65,7 +67,7 @@ def settings(quick: bool) -> SimpleNamespace:
         walk_s=10.0,
         steady_last=4,
         periodic=True,
-        slopes=np.round(np.arange(-1.0, -0.199, 0.2), 3),
+        slopes=np.round(np.arange(-1.0, -0.199, 0.05), 3),  # the continuation's step: 0.05 deg
         walk_n=100,
     )
 
@@ -155,7 +157,7 @@ def slope_study(knee: str, slopes, n_steps: int, gait0, stream, p=None, config=N
         qd0 = np.repeat(np.asarray(s0.qd)[None], len(slopes), axis=0)
     start = time.perf_counter()
     print(
-        f"[{knee}] walking {n_steps} steps on {len(slopes)} slopes (one vmapped call) ...",
+        f"[{knee}] walking {n_steps} steps on {len(slopes)} slopes (one compiled call) ...",
         file=stream,
         flush=True,
     )

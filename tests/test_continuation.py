@@ -32,3 +32,30 @@ def test_last_stable_walk_is_before_the_first_failure():
     ]
     assert last_stable(walks)["slope_deg"] == -0.8
     assert last_stable([dict(slope_deg=-1.0, stable=False)]) is None
+
+
+def test_walk_slopes_members_equal_single_walks():
+    """The map over slopes runs each member as its own walk: its states equal a single call's."""
+
+    import jax.numpy as jnp
+    import numpy as np
+
+    from jaxwalk import continuation as c
+    from jaxwalk.initial import initial_state
+    from jaxwalk.params import WalkerConfig
+    from jaxwalk.presets import default_params
+    from jaxwalk.simulate import make_state, simulate_adaptive
+
+    p, cfg = default_params(-1.0), WalkerConfig(knee="pin")
+    s0 = initial_state(p, "pin")
+    slopes = np.array([-1.0, -0.6])
+    q0, qd0 = np.tile(np.asarray(s0.q), (2, 1)), np.tile(np.asarray(s0.qd), (2, 1))
+    recs = c.walk_slopes(p, cfg, slopes, q0, qd0, n_steps=2)
+    assert [r["steps"] for r in recs] == [2, 2] and all(r["stable"] for r in recs), recs
+    n_out = int(math.ceil(2 * c.SECONDS_PER_STEP / c.WALK_OUT_DT))
+    many = c._walker(cfg, n_out)(p, jnp.deg2rad(jnp.asarray(slopes)), jnp.asarray(q0), jnp.asarray(qd0))
+    for i, s in enumerate(slopes):
+        one = simulate_adaptive(
+            p.replace(slope=math.radians(s)), make_state(q0[i], qd0[i]), cfg, n_out, c.WALK_OUT_DT
+        )
+        np.testing.assert_allclose(np.asarray(many.q[i]), np.asarray(one.q), rtol=0, atol=1e-12)
