@@ -67,6 +67,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
         report_rows,
         settings,
         slope_study,
+        variants,
         walk_descriptors,
         write_report,
     )
@@ -91,6 +92,13 @@ def run_reproduce(args: argparse.Namespace) -> int:
     save(FIG_NAMES[4], fig7(r["walks"]))
     if cfg.periodic:
         r["periodic"] = {k: periodic_numbers(k, stream, p, config) for k in KNEES}
+    if cfg.variants:
+        r["variants"] = {}
+        for name, (pv, cv) in variants(p, config).items():
+            print(f"[variant] {name}: walks at -1 deg ...", file=stream, flush=True)
+            r["variants"][name] = {
+                k: walk_descriptors(k, cfg.walk_s, cfg.steady_last, stream, pv, cv) for k in KNEES
+            }
     r["slopes"] = {}
     for k in KNEES:
         # a periodic gait that did not converge is reported as such; the walks then start from the

@@ -61,12 +61,18 @@ def settings(quick: bool) -> SimpleNamespace:
     """Resolution of a full or quick run."""
     if quick:
         return SimpleNamespace(
-            walk_s=4.0, steady_last=2, periodic=False, slopes=np.array([-1.0, -0.6, -0.3]), walk_n=10
+            walk_s=4.0,
+            steady_last=2,
+            periodic=False,
+            variants=False,
+            slopes=np.array([-1.0, -0.6, -0.3]),
+            walk_n=10,
         )
     return SimpleNamespace(
         walk_s=10.0,
         steady_last=4,
         periodic=True,
+        variants=True,
         slopes=np.round(np.arange(-1.0, -0.199, 0.05), 3),  # the continuation's step: 0.05 deg
         walk_n=100,
     )
@@ -99,6 +105,30 @@ def _walker(knee: str, p=None, config=None):
 
     p = presets.default_params(-1.0) if p is None else p
     return p, WalkerConfig(knee=knee) if config is None else dataclasses.replace(config, knee=knee)
+
+
+#: contact stiffness of the report's "stiff contact" column [N/m^1.5]: 100x the default; the walks run there
+#: (benchmarks/README.md, Heel-strike force)
+STIFF_K = 1e9
+#: claims whose jaxwalk value comes from the -1 deg walks alone (the variant columns fill only these)
+WALK_CLAIMS = CLAIMS[1:11]
+
+
+def variants(p, config) -> dict:
+    """The report's extra columns: name -> (params, config) of the same walker with one modelling choice
+    changed: the contact 100x stiffer, and the other kneecap law (with its scuffing gate setting)."""
+    import dataclasses
+
+    other = (
+        dict(kneecap_pull=False, scuff_gate=True)
+        if config.kneecap_pull
+        else dict(kneecap_pull=True, scuff_gate=False)
+    )
+    law = "push-only kneecap" if config.kneecap_pull else "paper's kneecap law"
+    return {
+        f"stiff contact (k_ground {STIFF_K:.0e})": (p.replace(k_ground=STIFF_K), config),
+        law: (p, dataclasses.replace(config, **other)),
+    }
 
 
 def walk_descriptors(knee: str, t_final: float, last: int, stream, p=None, config=None) -> dict:
@@ -267,7 +297,23 @@ def _grid_step(slopes) -> float | None:
 
 
 def report_rows(r: dict) -> list[dict]:
-    """One row per claim in :data:`CLAIMS`: paper, jaxwalk, agreement, why."""
+    """One row per claim in :data:`CLAIMS`: paper, jaxwalk, agreement, why; with ``r["variants"]`` (name ->
+    walks of a variant walker) also ``variants``: name -> that walker's value and agreement (the claims of
+    :data:`WALK_CLAIMS`; the others say they were not computed)."""
+    rows = _rows(r)
+    for name, walks in r.get("variants", {}).items():
+        vrows = _rows(dict(r, walks=walks, periodic={}, quick=True))
+        for row, v in zip(rows, vrows, strict=True):
+            cell = (
+                f"{v['jaxwalk']} ({v['agreement']})"
+                if row["claim"] in WALK_CLAIMS
+                else "not computed (walks at -1 deg only)"
+            )
+            row.setdefault("variants", {})[name] = cell
+    return rows
+
+
+def _rows(r: dict) -> list[dict]:
     kn, w, quick = r["knee"], r["walks"], r["quick"]
     per = r.get("periodic", {})
     rows = []
@@ -447,11 +493,26 @@ def write_report(path: Path, r: dict, rows: list[dict]) -> None:
         f"contact, {r.get('kneecap_law', 'WalkerConfig default kneecap')} (docs/model.md). Agreement: yes / "
         "partly / no / not computed.",
         "",
-        "| claim | paper | jaxwalk | agreement | why they differ |",
-        "|---|---|---|---|---|",
+    ]
+    names = list(r.get("variants", {}))
+    if names:
+        lines += [
+            "Extra columns: the same walks at -1 deg with one modelling choice changed (value, then its "
+            "agreement by the same rule); the slope claims need the continuation and were computed for the "
+            "default walker only.",
+            "",
+        ]
+    lines += [
+        "| claim | paper | jaxwalk | "
+        + "".join(f"jaxwalk, {n} | " for n in names)
+        + "agreement | why they differ |",
+        "|---|---|---|" + "---|" * len(names) + "---|---|",
     ]
     for x in rows:
-        lines.append(f"| {x['claim']} | {x['paper']} | {x['jaxwalk']} | {x['agreement']} | {x['why']} |")
+        extra = "".join(f"{x['variants'][n]} | " for n in names)
+        lines.append(
+            f"| {x['claim']} | {x['paper']} | {x['jaxwalk']} | {extra}{x['agreement']} | {x['why']} |"
+        )
     lines += ["", "## Descriptors (steady state of the -1 deg walks: mean +- std over the last steps)", ""]
     lines += ["| descriptor | JK | 4B |", "|---|---|---|"]
     from jaxwalk.gait import DESCRIPTORS

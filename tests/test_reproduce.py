@@ -36,3 +36,26 @@ def test_floquet_text_says_where_and_how_stability_is_lost():
     )
     never = dict(slope_deg=None, last_stable_deg=None, how="no converged gait", cot=None)
     assert floquet_text(never) == "no stable periodic gait (no converged gait)"
+
+
+def test_variant_columns_fill_the_walk_claims_and_say_what_was_not_computed(tmp_path, monkeypatch):
+    """The full run's extra columns (here the quick run with one variant: the stiff contact, which
+    reuses the compiled walks): a cell for every claim, a value for the walk claims."""
+    quick = reproduce.settings(True)
+    quick.variants = True
+    monkeypatch.setattr(reproduce, "settings", lambda q: quick)
+    full = reproduce.variants
+    monkeypatch.setattr(reproduce, "variants", lambda p, c: dict(list(full(p, c).items())[:1]))
+    out = tmp_path / "rep"
+    assert cli.main(["reproduce", "--quick", "--out", str(out)]) == 0
+    rows = json.loads((out / "report.json").read_text())["rows"]
+    (name,) = rows[0]["variants"]
+    assert name.startswith("stiff contact")
+    for r in rows:
+        cell = r["variants"][name]
+        if r["claim"] in reproduce.WALK_CLAIMS:
+            assert cell.endswith(("(yes)", "(partly)", "(no)")) and "nan" not in cell.lower(), r
+        else:
+            assert cell == "not computed (walks at -1 deg only)", r
+    header = next(line for line in (out / "REPORT.md").read_text().splitlines() if line.startswith("| claim"))
+    assert f"| jaxwalk, {name} |" in header
