@@ -107,9 +107,11 @@ def _walker(knee: str, p=None, config=None):
     return p, WalkerConfig(knee=knee) if config is None else dataclasses.replace(config, knee=knee)
 
 
-#: contact stiffness of the report's "stiff contact" column [N/m^1.5]: 100x the default; the walks run there
-#: (benchmarks/README.md, Heel-strike force)
-STIFF_K = 1e9
+#: contact stiffness of the report's "stiff contact" column [N/m^1.5]: 10x the default. At 1e9 the walks
+#: run, but the heel-strike rebound (benchmarks/README.md, Heel-strike force) splits steps: the pin walk's
+#: per-step damped energies read 0.03 / 0.35 / 0.66 J in turn (their sum is right), so the descriptors
+#: of single steps are not defined there
+STIFF_K = 1e8
 #: claims whose jaxwalk value comes from the -1 deg walks alone (the variant columns fill only these)
 WALK_CLAIMS = CLAIMS[1:11]
 

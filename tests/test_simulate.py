@@ -39,9 +39,10 @@ def test_fall_is_flagged_and_state_stays_finite():
 @pytest.mark.slow  # reverse mode through the four-bar fixed-step scan: 3-8 min of compilation on 2 cores
 def test_gradient_of_rollout_matches_finite_differences_across_phi_zero():
     """d x_hip(T) / d (b1..b4, slope, k_knee) for the 4B walker over 20 ms; the trailing knee's phi
-    starts at -0.0118 and crosses 0 as it flexes."""
+    starts at -0.0118 and crosses 0 as it flexes. On the push-only kneecap: with the paper's law the
+    pulling damper holds the knee in its stop past these 20 ms (phi = -0.0057 at the end)."""
     p = default_params()
-    cfg = WalkerConfig(knee="fourbar")
+    cfg = WalkerConfig(knee="fourbar", kneecap_pull=False, scuff_gate=True)
     s0 = initial_state(p, "fourbar")
     names = ["b1", "b2", "b3", "b4", "slope", "k_knee"]
     x0 = jnp.array([float(getattr(p, n)) for n in names])
