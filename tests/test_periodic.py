@@ -25,7 +25,7 @@ DRIFT_TOL = 1e-6  # 20 steps from the fixed point stay within this of it
 ENERGY_RTOL = 1e-3  # COT = sin|slope| on a periodic gait
 GRAD_RTOL = 1e-5  # implicit gradient vs central differences of re-solved fixed points
 # central-difference steps [rad], [m]: small enough to resolve the discrete map (see check_gradient)
-FD_STEPS = {"slope": 3e-7, "b1": 3e-8}
+FD_STEPS = {"slope": 3e-7, "b1": 1e-8}
 
 
 @functools.cache
@@ -72,8 +72,9 @@ def check_gradient(g, p, cfg, name):
     Measured on the pin walker along the slope: central differences of re-solved gaits are 0.85 %,
     0.17 %, 0.05 %, 0.015 % off the implicit derivative at h = 1e-4, 3e-5, 1e-5, 1e-6 rad and
     7e-8, 1e-7, 5e-7, 2e-6 at 3e-7, 1e-7, 3e-8, 1e-8 (the last ones limited by the re-solves' 1e-13
-    residuals); on the four-bar walker along b1 (-14.0009 s/m): 2.4e-5, 2.6e-6, 1.2e-6 at h = 1e-7,
-    3e-8, 1e-8 m. So the differences use h = 3e-7 rad (slope) and 3e-8 m (b1), where they resolve the
+    residuals); on the push-only four-bar walker along b1 (-14.0009 s/m): 2.4e-5, 2.6e-6, 1.2e-6 at
+    h = 1e-7, 3e-8, 1e-8 m, and on the default one (the paper's kneecap law, -9.03922 s/m): 1.3e-4,
+    1.2e-5, 1.0e-6. So the differences use h = 3e-7 rad (slope) and 1e-8 m (b1), where they resolve the
     discrete map.
     """
     grad = derivative(cfg)(g.x, p, direction(p, name))
