@@ -177,29 +177,46 @@ def _robust_advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu):
     steps at heel strike had Newton errors of 2.3e-6 and 3.7e-6 for some slopes 2e-6 rad apart and
     9.8e-7 for others). The substeps are the more accurate at a violent impact, hence the default.
     ``lax.cond``: only paid when taken in a single simulation; under ``vmap`` every branch runs.
+    Both fallbacks run one copy of the full-Newton step in the program (a scan over
+    ``config.substeps`` slots): the pin periodic-gait Newton program traced in 28 s and compiled in
+    34 s with it, against 39 s and 50 s with a copy per fallback (one core, the other busy).
     """
     res = _advance(p, config, st, h, lu, config.newton_iters)[:6]
     if config.substeps == 1:
         return res
     jac = lambda q, v: stiff_jacobian(q, v, p, config)  # noqa: E731
 
-    def substepped():
-        hs = h / config.substeps
+    def full_newton(n_sub):
+        # n_sub (traced: 1 or config.substeps) substeps of h / n_sub with full Newton; one copy of the
+        # step in the program for both fallbacks (a scan of config.substeps slots, the unused ones skipped
+        # by lax.cond, so that the fallback stays reverse-differentiable)
+        hs = h / n_sub
 
-        def sub(c, _):
-            s, e, f = c
-            q1, v1, a, diss, err, fmax = _advance(p, config, s, hs, jac, 4 * config.newton_iters)[:6]
-            s = dataclasses.replace(s, q=q1, qd=v1, a=a, dissipated=diss)
-            return (s, jnp.maximum(e, err), jnp.maximum(f, fmax)), None
+        def sub(c, i):
+            def go(c):
+                s, e, f = c
+                q1, v1, a, diss, err, fmax = _advance(p, config, s, hs, jac, 4 * config.newton_iters)[:6]
+                s = dataclasses.replace(s, q=q1, qd=v1, a=a, dissipated=diss)
+                return s, jnp.maximum(e, err), jnp.maximum(f, fmax)
 
-        (s, e, f), _ = jax.lax.scan(sub, (st, jnp.zeros(()), jnp.zeros(2)), None, length=config.substeps)
+            return jax.lax.cond(i < n_sub, go, lambda c: c, c), None
+
+        init = (st, jnp.zeros(()), jnp.zeros(2))
+        (s, e, f), _ = jax.lax.scan(sub, init, jnp.arange(config.substeps))
         return s.q, s.qd, s.a, s.dissipated, e, f
 
-    def retry():
-        r = _advance(p, config, st, h, jac, 4 * config.newton_iters)[:6]
-        return jax.lax.cond(r[4] > config.newton_tol, substepped, lambda: r)
+    if not config.retry_same_step:
+        return jax.lax.cond(res[4] > config.newton_tol, lambda: full_newton(config.substeps), lambda: res)
 
-    fallback = retry if config.retry_same_step else substepped
+    def attempt(r, k):
+        # k = 0: the same step by full Newton; k = 1: substeps, only if that failed too
+        run = (k == 0) | (r[4] > config.newton_tol)
+        n_sub = jnp.where(k == 0, 1, config.substeps)
+        return jax.lax.cond(run, lambda: full_newton(n_sub), lambda: r), None
+
+    def fallback():
+        return jax.lax.scan(attempt, res, jnp.arange(2))[0]
+
     return jax.lax.cond(res[4] > config.newton_tol, fallback, lambda: res)
 
 
