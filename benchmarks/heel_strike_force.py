@@ -5,8 +5,15 @@ contact stiffens. This script shows the force history around one heel strike (th
 ``--t-final`` walk at -1 deg from the initial state, sampled every 0.1 ms): the impact peak, the first
 minimum after it (the foot unloading: a rebound), the next maximum (the foot loading again), and the
 force at fixed times after the strike, for each stiffness (one compilation: k_ground is a traced leaf).
+It also prints the heel's normal speed at touchdown v0 (its material point's, at the last sample
+above ground), the restitution that the Hunt-Crossley law gives a single mass hitting the ground at v0
+(``jaxwalk.impact.hc_restitution``: it depends on c_ground * v0 only, not on k_ground or the mass, so
+it is the coefficient the contact tends to as it stiffens), and the force when the compression ends
+(the deepest penetration, interpolated between samples).
+``--c`` repeats the study for other Hunt-Crossley dampings (c_ground, also a traced leaf).
 
     python benchmarks/heel_strike_force.py [--knee pin|fourbar] [--t-final 3.2] [--k 1e6,1e7,1e8,1e9,1e10]
+        [--c 10] [--out-dt 1e-4]
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import jax
 import numpy as np
 
 from jaxwalk.events import heel_strikes
+from jaxwalk.impact import STIFF_NEWTON_ITERS, hc_restitution, post_impact_force
 from jaxwalk.initial import initial_state
 from jaxwalk.params import WalkerConfig
 from jaxwalk.presets import default_params
@@ -28,10 +36,23 @@ AFTER_MS = (1, 2, 3, 5, 10, 20, 40)  # [ms] after the strike
 
 
 def strike_history(traj, window_s: float = 0.06) -> dict:
-    """Impact peak, first minimum after it, the next maximum (within 40 ms) and F at AFTER_MS."""
+    """Impact peak, first minimum after it, the next maximum (within 40 ms), F at AFTER_MS, v0 and the
+    force at the deepest penetration (the compression's end, by a parabola through the lowest samples)."""
     t, fn = np.asarray(traj.t), np.asarray(traj.grf)[:, :, 1]
     ts, feet = heel_strikes(traj)
     a, f = float(ts[-1]), int(feet[-1])
+    y = np.asarray(traj.contact_pos)[:, f, 1]
+    v0 = float(post_impact_force(traj, (4 * (t[1] - t[0]),))["v0"][-1])
+    touch = int(np.searchsorted(t, a)) - 1
+    touch += int(np.argmax(y[touch:] <= 0.0))  # first sample on or below the ground
+    j = touch + int(np.argmin(y[touch : touch + int(0.02 / (t[1] - t[0]))]))
+    # parabola through the three samples around the deepest one: the compression's end inside the sample
+    ym, y0, yp = y[j - 1], y[j], y[j + 1]
+    den = ym - 2 * y0 + yp
+    s = 0.5 * (ym - yp) / den if den > 0 else 0.0
+    fm, f0, fp = fn[j - 1, f], fn[j, f], fn[j + 1, f]
+    f_end = f0 + 0.5 * s * (fp - fm) + 0.5 * s * s * (fp - 2 * f0 + fm)
+    t_end = t[j] + s * (t[1] - t[0]) - a
     w = (t >= a - 2e-3) & (t <= a + window_s)
     tt, ff = t[w] - a, fn[w, f]
     ipk = int(np.argmax(ff))
@@ -46,6 +67,8 @@ def strike_history(traj, window_s: float = 0.06) -> dict:
         first_min=(float(post[jmin]), float(tp[jmin])),
         next_max=(float(post[jmax]), float(tp[jmax])),
         after=[float(np.interp(1e-3 * d, tt, ff)) for d in AFTER_MS],
+        v0=float(v0),
+        compression_end=(float(f_end), float(t_end)),
     )
 
 
@@ -54,30 +77,42 @@ def main(argv=None) -> int:
     ap.add_argument("--knee", choices=("pin", "fourbar"), default="pin")
     ap.add_argument("--t-final", type=float, default=3.2)
     ap.add_argument("--k", default="1e6,1e7,1e8,1e9,1e10", help="stiffnesses [N/m^1.5], comma-separated")
+    ap.add_argument("--c", default="10", help="Hunt-Crossley dampings c_ground [s/m], comma-separated")
+    ap.add_argument("--out-dt", type=float, default=1e-4, help="sample spacing [s]")
+    ap.add_argument(
+        "--newton-iters",
+        type=int,
+        default=STIFF_NEWTON_ITERS,
+        help="Newton iterations per step (the default walker's 6 flag the first strike at c 1e3, k 1e9+)",
+    )
     args = ap.parse_args(argv)
     ks = [float(k) for k in args.k.split(",")]
+    cs = [float(c) for c in args.c.split(",")]
     print(
         f"jax {jax.__version__}; devices: {jax.devices()}; knee={args.knee}; t_final={args.t_final} s; "
-        "samples every 0.1 ms"
+        f"samples every {1e3 * args.out_dt:g} ms"
     )
     print(
-        f"{'k_g':>7s} {'peak [N] @ms':>15s} {'first min @ms':>15s} {'next max @ms':>15s}  "
+        f"{'c_g':>6s} {'k_g':>7s} {'v0':>6s} {'e_HC':>5s} {'peak [N] @ms':>15s} {'compr. end @ms':>15s} "
+        f"{'first min @ms':>15s} {'next max @ms':>15s}  "
         + " ".join(f"{'F+' + str(d) + 'ms':>8s}" for d in AFTER_MS)
         + "  wall [s]  status"
     )
-    cfg = WalkerConfig(knee=args.knee)
-    for k in ks:
-        p = default_params(-1.0).replace(k_ground=k)
-        t0 = time.perf_counter()
-        tr = simulate(p, initial_state(p, args.knee), cfg, t_final=args.t_final, out_dt=1e-4)
-        h = strike_history(tr)
-        cell = lambda v: f"{v[0]:8.1f} {1e3 * v[1]:6.2f}"  # noqa: E731
-        print(
-            f"{k:7.0e} {cell(h['peak'])} {cell(h['first_min'])} {cell(h['next_max'])}  "
-            + " ".join(f"{x:8.1f}" for x in h["after"])
-            + f"  {time.perf_counter() - t0:8.1f}  {status_summary(tr)}",
-            flush=True,
-        )
+    cfg = WalkerConfig(knee=args.knee, newton_iters=args.newton_iters)
+    cell = lambda v: f"{v[0]:8.1f} {1e3 * v[1]:6.2f}"  # noqa: E731
+    for c in cs:
+        for k in ks:
+            p = default_params(-1.0).replace(k_ground=k, c_ground=c)
+            t0 = time.perf_counter()
+            tr = simulate(p, initial_state(p, args.knee), cfg, t_final=args.t_final, out_dt=args.out_dt)
+            h = strike_history(tr)
+            print(
+                f"{c:6g} {k:7.0e} {h['v0']:6.3f} {hc_restitution(c * h['v0']):5.2f} {cell(h['peak'])} "
+                f"{cell(h['compression_end'])} {cell(h['first_min'])} {cell(h['next_max'])}  "
+                + " ".join(f"{x:8.1f}" for x in h["after"])
+                + f"  {time.perf_counter() - t0:8.1f}  {status_summary(tr)}",
+                flush=True,
+            )
     return 0
 
 

@@ -99,6 +99,11 @@ def run_reproduce(args: argparse.Namespace) -> int:
             r["variants"][name] = {
                 k: walk_descriptors(k, cfg.walk_s, cfg.steady_last, stream, pv, cv) for k in KNEES
             }
+    if cfg.rigid_limit:
+        from jaxwalk.impact import rigid_limit
+
+        print("[stiff limit] post-impact force of a plastic stiff contact ...", file=stream, flush=True)
+        r["rigid_limit"] = rigid_limit(p, config, stream=stream)
     r["slopes"] = {}
     for k in KNEES:
         # a periodic gait that did not converge is reported as such; the walks then start from the

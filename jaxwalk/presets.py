@@ -58,7 +58,7 @@ LAB_FACTORS = {
 #: "Where jaxwalk departs from the paper").
 CONTACT_DEFAULTS = dict(
     k_ground=1.0e7,  # static penetration of a 60 N walker ~0.33 mm (sub-millimetre)
-    c_ground=10.0,  # Hunt-Crossley: restitution e = 1 - (2/3) c v_impact <= 0 above 0.15 m/s (plastic)
+    c_ground=10.0,  # Hunt-Crossley: restitution 0.25 at the heel's 0.39 m/s (jaxwalk.impact.hc_restitution)
     mu=1.0,  # the lab's rigid model never slips; a high mu keeps the stance foot stuck
     v_slip=1.0e-2,  # regularised Coulomb; slip per stance ~ v_slip * stance time at most
     pen_width=1.0e-5,  # softplus width of the penetration gate (10 um)

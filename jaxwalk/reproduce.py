@@ -65,6 +65,7 @@ def settings(quick: bool) -> SimpleNamespace:
             steady_last=2,
             periodic=False,
             variants=False,
+            rigid_limit=False,
             slopes=np.array([-1.0, -0.6, -0.3]),
             walk_n=10,
         )
@@ -73,6 +74,7 @@ def settings(quick: bool) -> SimpleNamespace:
         steady_last=4,
         periodic=True,
         variants=True,
+        rigid_limit=True,  # jaxwalk.impact.rigid_limit: ~40 s
         slopes=np.round(np.arange(-1.0, -0.199, 0.05), 3),  # the continuation's step: 0.05 deg
         walk_n=100,
     )
@@ -112,6 +114,9 @@ def _walker(knee: str, p=None, config=None):
 #: per-step damped energies read 0.03 / 0.35 / 0.66 J in turn (their sum is right), so the descriptors
 #: of single steps are not defined there
 STIFF_K = 1e8
+#: delay after the heel strike of the rigid-comparable force [s] (jaxwalk.impact: the earliest of its
+#: delays at which both knees' plastic stiff-limit forces change by < 5 % over the last decade)
+RIGID_DELAY = 2e-3
 #: claims whose jaxwalk value comes from the -1 deg walks alone (the variant columns fill only these)
 WALK_CLAIMS = CLAIMS[1:11]
 
@@ -304,7 +309,7 @@ def report_rows(r: dict) -> list[dict]:
     :data:`WALK_CLAIMS`; the others say they were not computed)."""
     rows = _rows(r)
     for name, walks in r.get("variants", {}).items():
-        vrows = _rows(dict(r, walks=walks, periodic={}, quick=True))
+        vrows = _rows(dict(r, walks=walks, periodic={}, quick=True, rigid_limit=None))
         for row, v in zip(rows, vrows, strict=True):
             cell = (
                 f"{v['jaxwalk']} ({v['agreement']})"
@@ -406,15 +411,39 @@ def _rows(r: dict) -> list[dict]:
             why += "full extension: the same k, c make a softer effective stop."
         row(claim, paper, f"JK {a:.4g} {unit}, 4B {b:.4g} {unit} (4B/JK = {rat:.2f})", agree, why)
     raw, load = _ratio(w, "grf_raw"), _ratio(w, "grf_loading")
+    ours = f"raw (impact) peak {100 * (raw - 1):+.0f} %, loading peak {100 * (load - 1):+.0f} %"
+    agree = "yes" if abs(load - 0.36) < 0.15 else "partly" if load < 1 else "no"
+    why = (
+        "jaxwalk's contact is compliant (Hunt-Crossley, k = 1e7 N/m^1.5): the raw peak grows with stiffness "
+        "and the loading peak (after the impact compression) is sampled coarsely and does not converge "
+        "with stiffness: the default damping's stiff limit is an impact with restitution 0.25, not the "
+        "rigid model's plastic one (docs/model.md, Heel-strike force)."
+    )
+    rl = r.get("rigid_limit")
+    if rl:
+        d = list(rl["delays"])
+        j = d.index(RIGID_DELAY)
+        rat = float(rl["ratio"][j])
+        ours += (
+            f"; plastic stiff limit (c_ground {rl['c_ground']:g} s/m, k_ground {rl['ks'][-1]:.0e}), force "
+            f"{1e3 * RIGID_DELAY:g} ms after the strike: JK {rl['pin']['force'][-1][j]:.1f} N, 4B "
+            f"{rl['fourbar']['force'][-1][j]:.1f} N ({100 * (rat - 1):+.0f} %)"
+        )
+        agree = "yes" if abs(rat - 0.36) < 0.15 else "partly" if rat < 1 else "no"
+        e0 = rl["default_restitution"]
+        why = (
+            f"rigid-comparable force: a plastic stiff contact's, {1e3 * RIGID_DELAY:g} ms after the strike, "
+            "the earliest delay at which it settles as the contact stiffens (section below); the four-bar's "
+            "stance knee is then still hyperextending into its kneecap, the pin's is done within 1 ms. "
+            f"The default contact (c_ground {rl['default_c']:g} s/m) meets the heel with restitution "
+            f"{e0:.2f}, so its peaks (raw, loading) move with stiffness and are no rigid model's."
+        )
     row(
         "GRF peak -64 %",
         "4B peak GRF 64 % below JK (rigid contact: the normal multiplier right after heel strike)",
-        f"raw (impact) peak {100 * (raw - 1):+.0f} %, loading peak {100 * (load - 1):+.0f} %",
-        "yes" if abs(load - 0.36) < 0.15 else "partly" if load < 1 else "no",
-        "jaxwalk's contact is compliant (Hunt-Crossley, k = 1e7 N/m^1.5): the raw peak grows with stiffness "
-        "and the loading peak (after the impact compression) is sampled coarsely and does not yet converge "
-        "with stiffness (benchmarks/README.md); the paper's rigid impact sets its peak by the knee "
-        "hyperextending into the kneecap damper, which the smooth contact softens for both knees alike.",
+        ours,
+        agree,
+        why,
     )
     el = _ratio(w, "elastic")
     row(
@@ -540,6 +569,40 @@ def write_report(path: Path, r: dict, rows: list[dict]) -> None:
                 + " | ".join(_fmt(v, ".6g") if not isinstance(v, str) else v for v in vals)
                 + " |"
             )
+    rl = r.get("rigid_limit")
+    if rl:
+        d = rl["delays"]
+        lines += [
+            "",
+            "## Heel-strike force in the plastic stiff limit (jaxwalk.impact.rigid_limit)",
+            "",
+            "The rigid model's heel strike is plastic. The Hunt-Crossley contact tends, as it stiffens, to "
+            "an impact with the restitution its damping gives the heel "
+            f"(v0 ~ {rl['pin']['v0'][-1]:.2f} m/s): "
+            f"{rl['default_restitution']:.2f} at the walker's c_ground {rl['default_c']:g} s/m, "
+            f"{rl['pin']['restitution'][-1]:.3f} at {rl['c_ground']:g} s/m, used here. The striking foot's "
+            "normal force at fixed delays after the strike (3.2 s walks from the initial state, the last "
+            "strike, samples 0.02 ms apart):",
+            "",
+            "| knee | k_ground [N/m^1.5] | "
+            + " | ".join(f"F +{1e3 * x:g} ms [N]" for x in d)
+            + " | status |",
+            "|---|---|" + "---|" * len(d) + "---|",
+        ]
+        for k in KNEES:
+            for i, kg in enumerate(rl["ks"]):
+                lines.append(
+                    f"| {LABEL[k]} | {kg:.0e} | "
+                    + " | ".join(f"{x:.1f}" for x in rl[k]["force"][i])
+                    + f" | {rl[k]['status'][i]} |"
+                )
+        for k in KNEES:
+            lines.append(
+                f"| {LABEL[k]} change over the last decade | | "
+                + " | ".join(f"{100 * x:.1f} %" for x in rl["change"][k])
+                + " | |"
+            )
+        lines.append("| 4B / JK (stiffest) | | " + " | ".join(f"{x:.2f}" for x in rl["ratio"]) + " | |")
     lines += ["", "## Fig. 8 (steps walked per slope)", ""]
     for k in KNEES:
         s = r["slopes"][k]

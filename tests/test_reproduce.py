@@ -2,7 +2,9 @@
 
 import json
 
-from jaxwalk import cli, reproduce
+import numpy as np
+
+from jaxwalk import cli, impact, reproduce
 
 
 def test_reproduce_quick_writes_all_figures_and_every_claim(tmp_path, capsys):
@@ -43,7 +45,27 @@ def test_variant_columns_fill_the_walk_claims_and_say_what_was_not_computed(tmp_
     reuses the compiled walks): a cell for every claim, a value for the walk claims."""
     quick = reproduce.settings(True)
     quick.variants = True
+    quick.rigid_limit = True
     monkeypatch.setattr(reproduce, "settings", lambda q: quick)
+    # the stiff-limit study (40 s of dense walks, tests/test_impact.py) replaced by its measured numbers:
+    # this test checks how the report carries them
+    ks, delays = [1e9, 1e10], [1e-3, 2e-3, 3e-3, 5e-3, 10e-3]
+    pin = np.array([[109.8, 52.9, 52.5, 52.6, 52.8], [97.4, 52.7, 52.5, 52.5, 52.6]])
+    fb = np.array([[225.3, 91.0, 61.0, 53.1, 52.9], [215.7, 88.5, 60.3, 53.0, 52.8]])
+    canned = dict(
+        ks=ks,
+        delays=delays,
+        c_ground=1000.0,
+        change={k: np.abs(f[1] - f[0]) / f[1] for k, f in (("pin", pin), ("fourbar", fb))},
+        ratio=fb[1] / pin[1],
+        default_c=10.0,
+        default_restitution=0.25,
+        **{
+            k: dict(force=f, v0=np.array([0.39, 0.39]), restitution=np.array([0.0026] * 2), status=["ok"] * 2)
+            for k, f in (("pin", pin), ("fourbar", fb))
+        },
+    )
+    monkeypatch.setattr(impact, "rigid_limit", lambda p, c, stream=None: canned)
     full = reproduce.variants
     monkeypatch.setattr(reproduce, "variants", lambda p, c: dict(list(full(p, c).items())[:1]))
     out = tmp_path / "rep"
@@ -59,3 +81,9 @@ def test_variant_columns_fill_the_walk_claims_and_say_what_was_not_computed(tmp_
             assert cell == "not computed (walks at -1 deg only)", r
     header = next(line for line in (out / "REPORT.md").read_text().splitlines() if line.startswith("| claim"))
     assert f"| jaxwalk, {name} |" in header
+    grf = next(r for r in rows if r["claim"] == "GRF peak -64 %")
+    assert "JK 52.7 N, 4B 88.5 N (+68 %)" in grf["jaxwalk"] and grf["agreement"] == "no", grf
+    assert "plastic stiff limit" not in grf["variants"][name]  # the variants are walks only
+    text = (out / "REPORT.md").read_text()
+    assert "## Heel-strike force in the plastic stiff limit" in text
+    assert "| 4B / JK (stiffest) | | 2.21 | 1.68 | 1.15 | 1.01 | 1.00 | |" in text

@@ -1,0 +1,163 @@
+"""The heel-strike force that a rigid model reports, and its compliant counterpart (host-side).
+
+The paper's (the lab's) model has a rigid, perfectly plastic heel strike, and its "GRF peak" is the normal
+multiplier of the new stance foot after the impact: a finite force, not the impulse. A compliant contact
+approaches that model as it stiffens only if its impact is plastic too. The Hunt-Crossley law
+(``contact.py``: F = k d^1.5 max(1 + c d', 0)) gives a mass hitting the ground at speed v0 a restitution
+that depends on c v0 alone (:func:`hc_restitution`), whatever k: the stiff limit of a Hunt-Crossley
+contact is a rigid impact with that restitution. The default contact (c = 10 s/m) meets the heel at
+v0 ~ 0.39 m/s: e = 0.25, so as it stiffens the new stance foot rebounds and lands again, and no force
+after the impact settles (benchmarks/README.md, Heel-strike force). With c = :data:`PLASTIC_C` the
+restitution is below 0.01 and the force history after the impact converges as k grows:
+:func:`post_impact_force` reads it at fixed delays after the strike, and :func:`rigid_limit` is the
+study (both knees, the last decade of stiffness) that ``jaxwalk reproduce`` reports.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from jaxwalk.events import CONTACT_THRESHOLD, heel_strikes
+
+#: Hunt-Crossley damping of the plastic stiff-limit study [s/m]: restitution 0.003 at the heel's 0.3 m/s
+PLASTIC_C = 1000.0
+#: stiffnesses of that study [N/m^1.5]: its last decade (at 1e10 the walk still runs, 2 s for 3.2 s)
+PLASTIC_KS = (1e9, 1e10)
+#: delays after the heel strike at which the post-impact force is read [s]
+DELAYS = (1e-3, 2e-3, 3e-3, 5e-3, 10e-3)
+#: Newton iterations of the stiff-limit walks (at the default 6, the first heel strike at 1e9-1e10 is
+#: flagged as not converged; 10 give the same forces to 0.4 % at 1 ms and identical ones from 2 ms on)
+STIFF_NEWTON_ITERS = 10
+
+
+def hc_restitution(cv0: float) -> float:
+    """Restitution of a mass hitting a Hunt-Crossley ground (F = k d^1.5 max(1 + c d', 0)) at speed v0.
+
+    ``m v dv/dd = -k d^1.5 (1 + c v)`` separates: with u = c v, ``u - ln(1 + u)`` takes the same value at
+    touchdown (u0 = c v0) and at lift-off (u = -w, w = e c v0 < 1: the foot leaves when the damping
+    factor vanishes), whatever k, m and the exponent. Solved for w by bisection; e = w / (c v0), which
+    tends to 1 / (c v0) for large c v0 (the linearised ``1 - (2/3) c v0`` holds only for c v0 << 1).
+
+    Args:
+        cv0: the product of the damping c [s/m] and the impact speed v0 [m/s] (>= 0).
+    """
+    cv0 = float(cv0)
+    if not np.isfinite(cv0) or cv0 < 0.0:
+        raise ValueError(f"hc_restitution: c * v0 must be finite and >= 0, got {cv0}")
+    if cv0 == 0.0:
+        return 1.0
+    g0 = cv0 - np.log1p(cv0)
+    lo, hi = 0.0, 1.0
+    for _ in range(200):  # -w - ln(1 - w) rises from 0 to infinity on [0, 1)
+        mid = min(0.5 * (lo + hi), 1.0 - 1e-16)
+        lo, hi = (mid, hi) if -mid - np.log1p(-mid) < g0 else (lo, mid)
+    return 0.5 * (lo + hi) / cv0
+
+
+def post_impact_force(traj, delays=DELAYS, threshold: float = CONTACT_THRESHOLD) -> dict:
+    """The striking foot's normal force at ``delays`` after each heel strike of an unbatched trajectory.
+
+    The strike time is the normal force's crossing of ``threshold`` (``events.heel_strikes``), the force
+    at a delay is interpolated linearly between output samples, which must be at most a quarter of the
+    shortest delay apart (the samples are the integrator's Hermite interpolant, not step ends).
+
+    Returns:
+        ``strikes`` (n,) [s], ``foot`` (n,), ``force`` (n, len(delays)) [N] (NaN past the trajectory's
+        end), ``v0`` (n,): the foot's normal approach speed at the last sample before it touched [m/s].
+
+    Raises:
+        ValueError: samples too coarse for the delays, or no heel strike in the trajectory.
+    """
+    t, fn = np.asarray(traj.t), np.asarray(traj.grf)[:, :, 1]
+    delays = np.asarray(delays, dtype=float)
+    spacing = float(np.max(np.diff(t))) if len(t) > 1 else np.inf
+    if not spacing <= 0.25 * float(delays.min()) * (1 + 1e-6):  # (float spacing of the samples)
+        raise ValueError(
+            f"post_impact_force: samples {spacing:.3g} s apart are too coarse for a {delays.min():.3g} s "
+            "delay (at most a quarter of it; simulate with a smaller out_dt)"
+        )
+    ts, feet = heel_strikes(traj, threshold)
+    if len(ts) == 0:
+        raise ValueError("post_impact_force: no heel strike in the trajectory")
+    vn = np.asarray(traj.contact_vel)[:, :, 1]
+    y = np.asarray(traj.contact_pos)[:, :, 1]
+    force, v0 = [], []
+    for a, f in zip(ts, feet, strict=True):
+        force.append(np.interp(a + delays, t, fn[:, f], right=np.nan))
+        before = np.nonzero((t <= a) & (y[:, f] > 0.0))[0]
+        v0.append(-vn[before[-1], f] if len(before) else np.nan)
+    return dict(strikes=np.asarray(ts), foot=np.asarray(feet), force=np.asarray(force), v0=np.asarray(v0))
+
+
+def rigid_limit(
+    p=None,
+    config=None,
+    *,
+    c_ground: float = PLASTIC_C,
+    ks=PLASTIC_KS,
+    t_final: float = 3.2,
+    out_dt: float = 2e-5,
+    delays=DELAYS,
+    stream=None,
+) -> dict:
+    """The post-impact force of both knees in the plastic stiff limit, against stiffness.
+
+    Walks each knee for ``t_final`` from ``initial_state`` with the contact damping ``c_ground`` at each
+    stiffness of ``ks`` (one compilation per knee: both are traced leaves) and reads
+    :func:`post_impact_force` at the last heel strike.
+
+    Returns:
+        ``ks``, ``delays``, ``c_ground``; per knee (``pin``, ``fourbar``): ``force`` (len(ks),
+        len(delays)) [N], ``v0`` (len(ks),) [m/s], ``restitution`` (len(ks),) (:func:`hc_restitution`),
+        ``status`` (status summaries); ``change`` per knee: the relative change of each delay's force over
+        the last two stiffnesses; ``ratio``: 4B / JK at each delay at the stiffest contact;
+        ``default_c`` (``p.c_ground``) and ``default_restitution``: what that damping gives the same heel.
+    """
+    import time
+
+    from jaxwalk import presets
+    from jaxwalk.initial import initial_state
+    from jaxwalk.params import WalkerConfig
+    from jaxwalk.simulate import simulate, status_summary
+
+    p = presets.default_params(-1.0) if p is None else p
+    out = dict(ks=list(ks), delays=list(delays), c_ground=float(c_ground), change={})
+    for knee in ("pin", "fourbar"):
+        cfg = WalkerConfig(knee=knee) if config is None else dataclasses.replace(config, knee=knee)
+        cfg = dataclasses.replace(cfg, newton_iters=max(cfg.newton_iters, STIFF_NEWTON_ITERS))
+        rec = dict(force=[], v0=[], restitution=[], status=[])
+        for k in ks:
+            t0 = time.perf_counter()
+            pk = p.replace(k_ground=float(k), c_ground=float(c_ground))
+            tr = simulate(pk, initial_state(pk, knee), cfg, t_final=t_final, out_dt=out_dt)
+            try:
+                h = post_impact_force(tr, delays)
+                force, v0 = h["force"][-1], float(h["v0"][-1])
+            except ValueError:  # no heel strike (a fall): NaN, with the status saying why
+                force, v0 = np.full(len(delays), np.nan), np.nan
+            rec["force"].append(force)
+            rec["v0"].append(v0)
+            rec["restitution"].append(hc_restitution(c_ground * v0) if np.isfinite(v0) else np.nan)
+            rec["status"].append(status_summary(tr))
+            if stream is not None:
+                print(
+                    f"[stiff limit] {knee} k_ground {k:.0e}: F at "
+                    + ", ".join(f"{1e3 * d:g} ms {x:.1f} N" for d, x in zip(delays, force, strict=True))
+                    + f" ({time.perf_counter() - t0:.0f} s, {rec['status'][-1]})",
+                    file=stream,
+                    flush=True,
+                )
+        rec = {key: np.asarray(v) if key != "status" else v for key, v in rec.items()}
+        out[knee] = rec
+        f = rec["force"]
+        nan = np.full(len(delays), np.nan)
+        out["change"][knee] = np.abs(f[-1] - f[-2]) / np.abs(f[-1]) if len(ks) > 1 else nan
+    out["ratio"] = out["fourbar"]["force"][-1] / out["pin"]["force"][-1]
+    # the restitution the walker's own damping gives the same heel (its approach speed hardly depends
+    # on the contact: 0.38-0.39 m/s from 1e7 to 1e10 N/m^1.5)
+    out["default_c"] = float(p.c_ground)
+    v0 = float(np.nanmean([out[k]["v0"][-1] for k in ("pin", "fourbar")]))
+    out["default_restitution"] = hc_restitution(out["default_c"] * v0) if np.isfinite(v0) else np.nan
+    return out
