@@ -12,8 +12,8 @@ it is the coefficient the contact tends to as it stiffens), and the force when t
 (the deepest penetration, interpolated between samples).
 ``--c`` repeats the study for other Hunt-Crossley dampings (c_ground, also a traced leaf).
 
-    python benchmarks/heel_strike_force.py [--knee pin|fourbar] [--t-final 3.2] [--k 1e6,1e7,1e8,1e9,1e10]
-        [--c 10] [--out-dt 1e-4]
+    python benchmarks/heel_strike_force.py [--knee pin,fourbar] [--t-final 3.2] [--k 1e6,1e7,1e8,1e9,1e10]
+        [--c 10,1000] [--out-dt 1e-4] [--plot heel_strike_force.png]
 """
 
 from __future__ import annotations
@@ -69,16 +69,49 @@ def strike_history(traj, window_s: float = 0.06) -> dict:
         after=[float(np.interp(1e-3 * d, tt, ff)) for d in AFTER_MS],
         v0=float(v0),
         compression_end=(float(f_end), float(t_end)),
+        history=(tt, ff),
     )
+
+
+def plot(histories: dict, knees, cs, ks, path: str) -> None:
+    """Force histories after the strike: a panel per (knee, c_ground), a line per stiffness."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(
+        len(knees), len(cs), figsize=(4.2 * len(cs), 3.0 * len(knees)), squeeze=False, sharex=True
+    )
+    for i, knee in enumerate(knees):
+        for j, c in enumerate(cs):
+            ax = axes[i, j]
+            for k in ks:
+                tt, ff = histories[knee, c, k]
+                ax.plot(1e3 * tt, np.maximum(ff, 0.1), lw=1, label=f"k_g {k:.0e}")
+            ax.set_yscale("log")
+            ax.set_ylim(0.5, 3e4)
+            ax.set_xlim(-1, 40)
+            ax.set_title(f"{'JK' if knee == 'pin' else '4B'}, c_g {c:g} s/m", fontsize=9)
+            ax.grid(alpha=0.3)
+            if i == len(knees) - 1:
+                ax.set_xlabel("time after the heel strike [ms]")
+            if j == 0:
+                ax.set_ylabel("stance foot F_n [N]")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--knee", choices=("pin", "fourbar"), default="pin")
+    ap.add_argument("--knee", default="pin", help="pin, fourbar or both, comma-separated")
     ap.add_argument("--t-final", type=float, default=3.2)
     ap.add_argument("--k", default="1e6,1e7,1e8,1e9,1e10", help="stiffnesses [N/m^1.5], comma-separated")
     ap.add_argument("--c", default="10", help="Hunt-Crossley dampings c_ground [s/m], comma-separated")
     ap.add_argument("--out-dt", type=float, default=1e-4, help="sample spacing [s]")
+    ap.add_argument("--plot", default=None, help="PNG of the force histories: a panel per knee and c_ground")
     ap.add_argument(
         "--newton-iters",
         type=int,
@@ -88,31 +121,41 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     ks = [float(k) for k in args.k.split(",")]
     cs = [float(c) for c in args.c.split(",")]
+    knees = args.knee.split(",")
+    if any(k not in ("pin", "fourbar") for k in knees):
+        ap.error(f"--knee: pin or fourbar (comma-separated), got {args.knee!r}")
     print(
         f"jax {jax.__version__}; devices: {jax.devices()}; knee={args.knee}; t_final={args.t_final} s; "
         f"samples every {1e3 * args.out_dt:g} ms"
     )
     print(
-        f"{'c_g':>6s} {'k_g':>7s} {'v0':>6s} {'e_HC':>5s} {'peak [N] @ms':>15s} {'compr. end @ms':>15s} "
+        f"kn {'c_g':>6s} {'k_g':>7s} {'v0':>6s} {'e_HC':>5s} {'peak [N] @ms':>15s} {'compr. end @ms':>15s} "
         f"{'first min @ms':>15s} {'next max @ms':>15s}  "
         + " ".join(f"{'F+' + str(d) + 'ms':>8s}" for d in AFTER_MS)
         + "  wall [s]  status"
     )
-    cfg = WalkerConfig(knee=args.knee, newton_iters=args.newton_iters)
     cell = lambda v: f"{v[0]:8.1f} {1e3 * v[1]:6.2f}"  # noqa: E731
-    for c in cs:
-        for k in ks:
-            p = default_params(-1.0).replace(k_ground=k, c_ground=c)
-            t0 = time.perf_counter()
-            tr = simulate(p, initial_state(p, args.knee), cfg, t_final=args.t_final, out_dt=args.out_dt)
-            h = strike_history(tr)
-            print(
-                f"{c:6g} {k:7.0e} {h['v0']:6.3f} {hc_restitution(c * h['v0']):5.2f} {cell(h['peak'])} "
-                f"{cell(h['compression_end'])} {cell(h['first_min'])} {cell(h['next_max'])}  "
-                + " ".join(f"{x:8.1f}" for x in h["after"])
-                + f"  {time.perf_counter() - t0:8.1f}  {status_summary(tr)}",
-                flush=True,
-            )
+    histories = {}
+    for knee in knees:
+        cfg = WalkerConfig(knee=knee, newton_iters=args.newton_iters)
+        for c in cs:
+            for k in ks:
+                p = default_params(-1.0).replace(k_ground=k, c_ground=c)
+                t0 = time.perf_counter()
+                tr = simulate(p, initial_state(p, knee), cfg, t_final=args.t_final, out_dt=args.out_dt)
+                h = strike_history(tr)
+                histories[knee, c, k] = h["history"]
+                print(
+                    f"{'JK' if knee == 'pin' else '4B'} {c:6g} {k:7.0e} {h['v0']:6.3f} "
+                    f"{hc_restitution(c * h['v0']):5.2f} {cell(h['peak'])} "
+                    f"{cell(h['compression_end'])} {cell(h['first_min'])} {cell(h['next_max'])}  "
+                    + " ".join(f"{x:8.1f}" for x in h["after"])
+                    + f"  {time.perf_counter() - t0:8.1f}  {status_summary(tr)}",
+                    flush=True,
+                )
+    if args.plot:
+        plot(histories, knees, cs, ks, args.plot)
+        print(f"wrote {args.plot}")
     return 0
 
 

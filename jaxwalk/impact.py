@@ -23,8 +23,9 @@ from jaxwalk.events import CONTACT_THRESHOLD, heel_strikes
 
 #: Hunt-Crossley damping of the plastic stiff-limit study [s/m]: restitution 0.003 at the heel's 0.3 m/s
 PLASTIC_C = 1000.0
-#: stiffnesses of that study [N/m^1.5]: its last decade (at 1e10 the walk still runs, 2 s for 3.2 s)
-PLASTIC_KS = (1e9, 1e10)
+#: stiffnesses of that study [N/m^1.5], up to where it is judged: the last decade (at 1e10 the walk
+#: still runs, 2-5 s for 3.2 s simulated)
+PLASTIC_KS = (1e7, 1e8, 1e9, 1e10)
 #: delays after the heel strike at which the post-impact force is read [s]
 DELAYS = (1e-3, 2e-3, 3e-3, 5e-3, 10e-3)
 #: Newton iterations of the stiff-limit walks (at the default 6, the first heel strike at 1e9-1e10 is
@@ -110,13 +111,15 @@ def rigid_limit(
 
     Returns:
         ``ks``, ``delays``, ``c_ground``; per knee (``pin``, ``fourbar``): ``force`` (len(ks),
-        len(delays)) [N], ``v0`` (len(ks),) [m/s], ``restitution`` (len(ks),) (:func:`hc_restitution`),
-        ``status`` (status summaries); ``change`` per knee: the relative change of each delay's force over
-        the last two stiffnesses; ``ratio``: 4B / JK at each delay at the stiffest contact;
-        ``default_c`` (``p.c_ground``) and ``default_restitution``: what that damping gives the same heel.
+        len(delays)) [N], ``peak`` (len(ks),): the raw impact peak over all stages [N], ``v0``
+        (len(ks),) [m/s], ``restitution`` (len(ks),) (:func:`hc_restitution`), ``status`` (status
+        summaries); ``change`` per knee: the relative change of each delay's force over the last two
+        stiffnesses; ``ratio``: 4B / JK at each delay at the stiffest contact; ``default_c``
+        (``p.c_ground``) and ``default_restitution``: what that damping gives the same heel; ``wall_s``.
     """
     import time
 
+    start = time.perf_counter()
     from jaxwalk import presets
     from jaxwalk.initial import initial_state
     from jaxwalk.params import WalkerConfig
@@ -127,7 +130,7 @@ def rigid_limit(
     for knee in ("pin", "fourbar"):
         cfg = WalkerConfig(knee=knee) if config is None else dataclasses.replace(config, knee=knee)
         cfg = dataclasses.replace(cfg, newton_iters=max(cfg.newton_iters, STIFF_NEWTON_ITERS))
-        rec = dict(force=[], v0=[], restitution=[], status=[])
+        rec = dict(force=[], peak=[], v0=[], restitution=[], status=[])
         for k in ks:
             t0 = time.perf_counter()
             pk = p.replace(k_ground=float(k), c_ground=float(c_ground))
@@ -135,15 +138,19 @@ def rigid_limit(
             try:
                 h = post_impact_force(tr, delays)
                 force, v0 = h["force"][-1], float(h["v0"][-1])
+                t, a, f = np.asarray(tr.t), h["strikes"][-1], h["foot"][-1]
+                near = (t >= a - 1e-3) & (t <= a + 0.02)
+                peak = float(np.asarray(tr.grf_max)[near, f].max())
             except ValueError:  # no heel strike (a fall): NaN, with the status saying why
-                force, v0 = np.full(len(delays), np.nan), np.nan
+                force, v0, peak = np.full(len(delays), np.nan), np.nan, np.nan
             rec["force"].append(force)
+            rec["peak"].append(peak)
             rec["v0"].append(v0)
             rec["restitution"].append(hc_restitution(c_ground * v0) if np.isfinite(v0) else np.nan)
             rec["status"].append(status_summary(tr))
             if stream is not None:
                 print(
-                    f"[stiff limit] {knee} k_ground {k:.0e}: F at "
+                    f"[stiff limit] {knee} k_ground {k:.0e}: peak {peak:.0f} N, F at "
                     + ", ".join(f"{1e3 * d:g} ms {x:.1f} N" for d, x in zip(delays, force, strict=True))
                     + f" ({time.perf_counter() - t0:.0f} s, {rec['status'][-1]})",
                     file=stream,
@@ -160,4 +167,5 @@ def rigid_limit(
     out["default_c"] = float(p.c_ground)
     v0 = float(np.nanmean([out[k]["v0"][-1] for k in ("pin", "fourbar")]))
     out["default_restitution"] = hc_restitution(out["default_c"] * v0) if np.isfinite(v0) else np.nan
+    out["wall_s"] = time.perf_counter() - start
     return out

@@ -436,7 +436,9 @@ def _rows(r: dict) -> list[dict]:
             "the earliest delay at which it settles as the contact stiffens (section below); the four-bar's "
             "stance knee is then still hyperextending into its kneecap, the pin's is done within 1 ms. "
             f"The default contact (c_ground {rl['default_c']:g} s/m) meets the heel with restitution "
-            f"{e0:.2f}, so its peaks (raw, loading) move with stiffness and are no rigid model's."
+            f"{e0:.2f}, so its peaks (raw, loading) move with stiffness and are no rigid model's; a real "
+            "foot's pad, compliant over millimetres, is nearer the default contact's raw peaks than this "
+            "limit."
         )
     row(
         "GRF peak -64 %",
@@ -584,25 +586,30 @@ def write_report(path: Path, r: dict, rows: list[dict]) -> None:
             "normal force at fixed delays after the strike (3.2 s walks from the initial state, the last "
             "strike, samples 0.02 ms apart):",
             "",
-            "| knee | k_ground [N/m^1.5] | "
+            "| knee | k_ground [N/m^1.5] | raw peak [N] | "
             + " | ".join(f"F +{1e3 * x:g} ms [N]" for x in d)
             + " | status |",
-            "|---|---|" + "---|" * len(d) + "---|",
+            "|---|---|---|" + "---|" * len(d) + "---|",
         ]
         for k in KNEES:
             for i, kg in enumerate(rl["ks"]):
                 lines.append(
-                    f"| {LABEL[k]} | {kg:.0e} | "
+                    f"| {LABEL[k]} | {kg:.0e} | {rl[k]['peak'][i]:.0f} | "
                     + " | ".join(f"{x:.1f}" for x in rl[k]["force"][i])
                     + f" | {rl[k]['status'][i]} |"
                 )
         for k in KNEES:
             lines.append(
-                f"| {LABEL[k]} change over the last decade | | "
+                f"| {LABEL[k]} change over the last decade | | | "
                 + " | ".join(f"{100 * x:.1f} %" for x in rl["change"][k])
                 + " | |"
             )
-        lines.append("| 4B / JK (stiffest) | | " + " | ".join(f"{x:.2f}" for x in rl["ratio"]) + " | |")
+        raw = rl["fourbar"]["peak"][-1] / rl["pin"]["peak"][-1]
+        lines.append(
+            f"| 4B / JK (stiffest) | | {raw:.2f} | " + " | ".join(f"{x:.2f}" for x in rl["ratio"]) + " | |"
+        )
+        if "wall_s" in rl:
+            lines += ["", f"The study took {rl['wall_s']:.0f} s."]
     lines += ["", "## Fig. 8 (steps walked per slope)", ""]
     for k in KNEES:
         s = r["slopes"][k]

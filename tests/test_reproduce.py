@@ -61,7 +61,13 @@ def test_variant_columns_fill_the_walk_claims_and_say_what_was_not_computed(tmp_
         default_c=10.0,
         default_restitution=0.25,
         **{
-            k: dict(force=f, v0=np.array([0.39, 0.39]), restitution=np.array([0.0026] * 2), status=["ok"] * 2)
+            k: dict(
+                force=f,
+                peak=np.array([12000.0, 17000.0]),
+                v0=np.array([0.39, 0.39]),
+                restitution=np.array([0.0026] * 2),
+                status=["ok"] * 2,
+            )
             for k, f in (("pin", pin), ("fourbar", fb))
         },
     )
@@ -86,4 +92,4 @@ def test_variant_columns_fill_the_walk_claims_and_say_what_was_not_computed(tmp_
     assert "plastic stiff limit" not in grf["variants"][name]  # the variants are walks only
     text = (out / "REPORT.md").read_text()
     assert "## Heel-strike force in the plastic stiff limit" in text
-    assert "| 4B / JK (stiffest) | | 2.21 | 1.68 | 1.15 | 1.01 | 1.00 | |" in text
+    assert "| 4B / JK (stiffest) | | 1.00 | 2.21 | 1.68 | 1.15 | 1.01 | 1.00 | |" in text
