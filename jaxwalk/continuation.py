@@ -37,14 +37,19 @@ SECONDS_PER_STEP = 0.9  # horizon per requested step [s] (default periods 0.72-0
 WALK_OUT_DT = 0.01  # [s] output interval of the batched walks (enough to count heel strikes)
 
 
-def follow_gait(p: WalkerParams, config: WalkerConfig, slopes_deg, x0=None, stream=None) -> list[dict]:
-    """Periodic gaits along ``slopes_deg`` (ordered as given), each solved from the previous one.
+def follow_gait(
+    p: WalkerParams, config: WalkerConfig, slopes_deg, x0=None, stream=None, predictor: bool = True
+) -> list[dict]:
+    """Periodic gaits along ``slopes_deg`` (ordered as given), each solved from the previous ones.
 
     Args:
         p: parameters (its slope is replaced); config: static configuration.
         slopes_deg: slopes [deg], paper sign (e.g. ``np.linspace(-1, -0.3, 15)``).
         x0: guess for the first slope (default :func:`jaxwalk.periodic.gait_guess`).
         stream: progress output (default stderr; ``False`` for none).
+        predictor: once two consecutive slopes have converged, guess the next gait on the secant
+            through them (linear extrapolation in the slope), and fall back to the last gait itself if
+            Newton does not converge from there; False: always start from the last converged gait.
     Returns:
         one dict per slope: ``slope_deg``, ``converged``, ``residual``, ``spectral_radius``,
         ``multipliers`` (complex array), ``stability`` (text), ``period``, ``advance``, ``cot``,
@@ -55,9 +60,17 @@ def follow_gait(p: WalkerParams, config: WalkerConfig, slopes_deg, x0=None, stre
     x = periodic.gait_guess(p.replace(slope=math.radians(slopes_deg[0])), config) if x0 is None else x0
     out = []
     start = time.perf_counter()
+    prev = None  # (slope, x) of the converged gait before the last one, when it is the previous slope
+    last_s = None
     for k, s in enumerate(slopes_deg):
         q = p.replace(slope=math.radians(float(s)))
-        g = periodic.solve(q, config, x)
+        if predictor and prev is not None:
+            guess = np.asarray(x) + (np.asarray(x) - prev[1]) * (float(s) - last_s) / (last_s - prev[0])
+            g = periodic.solve(q, config, guess)
+            if not bool(g.converged):
+                g = periodic.solve(q, config, x)
+        else:
+            g = periodic.solve(q, config, x)
         rec = dict(
             slope_deg=float(s),
             converged=bool(g.converged),
@@ -72,7 +85,14 @@ def follow_gait(p: WalkerParams, config: WalkerConfig, slopes_deg, x0=None, stre
         )
         out.append(rec)
         if rec["converged"]:
-            x = g.x
+            prev = (
+                (last_s, np.asarray(x))
+                if last_s is not None and out[-2:-1] and out[-2]["converged"]
+                else None
+            )
+            x, last_s = g.x, float(s)
+        else:
+            prev = None
         if stream:
             el = time.perf_counter() - start
             # an unconverged solve's multipliers and COT belong to no gait: not printed as if they did

@@ -2,6 +2,8 @@
 
 import math
 
+import pytest
+
 from jaxwalk.continuation import last_stable, loss_of_stability
 
 
@@ -59,3 +61,25 @@ def test_walk_slopes_members_equal_single_walks():
             p.replace(slope=math.radians(s)), make_state(q0[i], qd0[i]), cfg, n_out, c.WALK_OUT_DT
         )
         np.testing.assert_allclose(np.asarray(many.q[i]), np.asarray(one.q), rtol=0, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_follow_gait_secant_predictor_finds_the_same_gaits():
+    """The secant guess changes where Newton starts, not where it ends: the same fixed points (to the
+    solve's tolerance) and multipliers as starting each slope from the last gait."""
+    import numpy as np
+
+    from jaxwalk import continuation as c
+    from jaxwalk import periodic
+    from jaxwalk.params import WalkerConfig
+    from jaxwalk.presets import default_params
+
+    p, cfg = default_params(-1.0), WalkerConfig(knee="pin")
+    g0 = periodic.solve(p, cfg)
+    slopes = [-0.95, -0.9, -0.85, -0.8]
+    a = c.follow_gait(p, cfg, slopes, x0=g0.x, stream=False, predictor=False)
+    b = c.follow_gait(p, cfg, slopes, x0=g0.x, stream=False, predictor=True)
+    for ra, rb in zip(a, b, strict=True):
+        assert ra["converged"] and rb["converged"]
+        np.testing.assert_allclose(rb["x"], ra["x"], rtol=0, atol=1e-9)
+        assert abs(rb["spectral_radius"] - ra["spectral_radius"]) < 1e-7
