@@ -74,7 +74,7 @@ def settings(quick: bool) -> SimpleNamespace:
         steady_last=4,
         periodic=True,
         variants=True,
-        rigid_limit=True,  # jaxwalk.impact.rigid_limit: ~40 s
+        rigid_limit=True,  # jaxwalk.impact.rigid_limit: ~50 s
         slopes=np.round(np.arange(-1.0, -0.199, 0.05), 3),  # the continuation's step: 0.05 deg
         walk_n=100,
     )
@@ -416,8 +416,8 @@ def _rows(r: dict) -> list[dict]:
     why = (
         "jaxwalk's contact is compliant (Hunt-Crossley, k = 1e7 N/m^1.5): the raw peak grows with stiffness "
         "and the loading peak (after the impact compression) is sampled coarsely and does not converge "
-        "with stiffness: the default damping's stiff limit is an impact with restitution 0.25, not the "
-        "rigid model's plastic one (docs/model.md, Heel-strike force)."
+        "with stiffness: with the default damping (c_ground 10 s/m) its stiff limit is an impact with "
+        "restitution 0.25, not the rigid model's plastic one (docs/model.md, Heel-strike force)."
     )
     rl = r.get("rigid_limit")
     if rl:
