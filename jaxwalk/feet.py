@@ -183,6 +183,14 @@ def _check_convex_fields(f: dict) -> None:
     check_convex(SimpleNamespace(**{k: jnp.asarray(v, dtype=jnp.float64) for k, v in f.items()}))
 
 
+@jax.jit
+def _curvature_samples(heel, toe, a, b, coeffs):
+    """(psi, rho) on 257 points of [heel, toe]: one compiled call (op by op this took ~20 ms, most of
+    a parameter validation)."""
+    s = jnp.linspace(heel, toe, 257)
+    return s, radius_of_curvature(s, SimpleNamespace(foot_a=a, foot_b=b, foot_coeffs=coeffs))
+
+
 def check_convex(p) -> None:
     """Raise ``ValueError`` unless the foot is a convex arc (rho > 0 on [psi_heel, psi_toe])."""
     heel, toe = float(p.foot_psi_heel), float(p.foot_psi_toe)
@@ -190,8 +198,14 @@ def check_convex(p) -> None:
         raise ValueError(f"foot_psi_heel ({heel:.4g}) must be smaller than foot_psi_toe ({toe:.4g})")
     if toe - heel >= np.pi:
         raise ValueError("the foot's normal range (psi_toe - psi_heel) must be below 180 deg")
-    s = jnp.linspace(heel, toe, 257)
-    rho = np.asarray(radius_of_curvature(s, p))
+    s, rho = _curvature_samples(
+        jnp.float64(heel),
+        jnp.float64(toe),
+        jnp.asarray(p.foot_a),
+        jnp.asarray(p.foot_b),
+        jnp.asarray(p.foot_coeffs),
+    )
+    s, rho = np.asarray(s), np.asarray(rho)
     if not np.all(np.isfinite(rho)) or np.any(rho <= 0):
         i = int(np.argmax(~(rho > 0)))
         raise ValueError(

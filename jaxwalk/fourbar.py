@@ -200,6 +200,10 @@ def knee_series(p: WalkerParams):
     return jnp.asarray(_SERIES_DCT) @ knee_curve(jnp.asarray(_SERIES_NODES), p)
 
 
+#: :func:`knee_series` as one compiled call, for host-side checks (op by op it took ~10 ms)
+_knee_series_compiled = jax.jit(knee_series)
+
+
 def knee_series_levels(p_or_coeffs):
     """Coefficients of :func:`knee_curve` and of its first SERIES_LEVELS - 1 phi-derivatives.
 
@@ -372,7 +376,7 @@ def check_assembly(p: WalkerParams, phi_range_deg=PHI_RANGE_DEG, n: int = 1401) 
                 f"four-bar (b1..b4 = {b1:.5g}, {b2:.5g}, {b3:.5g}, {b4:.5g} m) cannot assemble at "
                 f"phi = {at:.1f} deg: {what}"
             )
-    tail = float(np.max(np.abs(np.asarray(knee_series(p))[-4:])))
+    tail = float(np.max(np.abs(np.asarray(_knee_series_compiled(p))[-4:])))
     if not tail <= SERIES_TAIL_TOL:
         raise ValueError(
             f"four-bar (b1..b4 = {b1:.5g}, {b2:.5g}, {b3:.5g}, {b4:.5g} m) is too close to its assembly "
