@@ -69,10 +69,12 @@ def post_impact_force(traj, delays=DELAYS, threshold: float = CONTACT_THRESHOLD)
         end), ``v0`` (n,): the foot's normal approach speed at the last sample before it touched [m/s].
 
     Raises:
-        ValueError: samples too coarse for the delays, or no heel strike in the trajectory.
+        ValueError: no delays or a delay <= 0, samples too coarse for the delays, or no heel strike.
     """
     t, fn = np.asarray(traj.t), np.asarray(traj.grf)[:, :, 1]
-    delays = np.asarray(delays, dtype=float)
+    delays = np.atleast_1d(np.asarray(delays, dtype=float))
+    if delays.size == 0 or not np.all(np.isfinite(delays) & (delays > 0)):
+        raise ValueError(f"post_impact_force: delays must be positive and finite, got {delays.tolist()}")
     spacing = float(np.max(np.diff(t))) if len(t) > 1 else np.inf
     if not spacing <= 0.25 * float(delays.min()) * (1 + 1e-6):  # (float spacing of the samples)
         raise ValueError(

@@ -70,10 +70,13 @@ def test_post_impact_force_reads_the_force_at_the_delays_after_the_strike():
     assert h["v0"] == pytest.approx([0.4])
 
 
-def test_post_impact_force_refuses_coarse_samples_and_no_strike():
+def test_post_impact_force_refuses_coarse_samples_bad_delays_and_no_strike():
     with pytest.raises(ValueError, match="too coarse"):
         impact.post_impact_force(_strike(dt=1e-3), delays=(1e-3,))
     tr = _strike()
+    for bad in ((), (0.0,), (-1e-3,), (float("nan"),)):
+        with pytest.raises(ValueError, match="delays must be positive"):
+            impact.post_impact_force(tr, delays=bad)
     tr.grf[:] = 0.0
     with pytest.raises(ValueError, match="no heel strike"):
         impact.post_impact_force(tr)
