@@ -127,6 +127,11 @@ def rigid_limit(
     from jaxwalk.params import WalkerConfig
     from jaxwalk.simulate import simulate, status_summary
 
+    ks = [float(k) for k in ks]
+    if not ks or not all(np.isfinite(k) and k > 0 for k in ks):
+        raise ValueError(f"rigid_limit: ks must be positive stiffnesses, got {ks}")
+    if not (np.isfinite(c_ground) and c_ground >= 0):
+        raise ValueError(f"rigid_limit: c_ground must be finite and >= 0, got {c_ground}")
     p = presets.default_params(-1.0) if p is None else p
     out = dict(ks=list(ks), delays=list(delays), c_ground=float(c_ground), change={})
     for knee in ("pin", "fourbar"):

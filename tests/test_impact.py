@@ -82,6 +82,15 @@ def test_post_impact_force_refuses_coarse_samples_bad_delays_and_no_strike():
         impact.post_impact_force(tr)
 
 
+def test_rigid_limit_refuses_bad_stiffnesses_and_damping():
+    with pytest.raises(ValueError, match="ks must be positive"):
+        impact.rigid_limit(ks=())
+    with pytest.raises(ValueError, match="ks must be positive"):
+        impact.rigid_limit(ks=(1e9, -1.0))
+    with pytest.raises(ValueError, match="c_ground must be"):
+        impact.rigid_limit(c_ground=float("nan"))
+
+
 @pytest.mark.slow
 def test_post_impact_force_converges_in_the_plastic_stiff_limit():
     """From 2 ms after the strike on, the plastic stiff contact's force changes by < 5 % over its last
