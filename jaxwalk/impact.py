@@ -21,7 +21,7 @@ import numpy as np
 
 from jaxwalk.events import CONTACT_THRESHOLD, heel_strikes
 
-#: Hunt-Crossley damping of the plastic stiff-limit study [s/m]: restitution 0.003 at the heel's 0.3 m/s
+#: Hunt-Crossley damping of the plastic stiff-limit study [s/m]: restitution 0.003 at the heel's 0.39 m/s
 PLASTIC_C = 1000.0
 #: stiffnesses of that study [N/m^1.5], up to where it is judged: the last decade (at 1e10 the walk
 #: still runs, 2-5 s for 3.2 s simulated)
