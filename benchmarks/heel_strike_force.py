@@ -25,7 +25,6 @@ import time
 import jax
 import numpy as np
 
-from jaxwalk.events import heel_strikes
 from jaxwalk.impact import STIFF_NEWTON_ITERS, hc_restitution, post_impact_force
 from jaxwalk.initial import initial_state
 from jaxwalk.params import WalkerConfig
@@ -39,10 +38,9 @@ def strike_history(traj, window_s: float = 0.06) -> dict:
     """Impact peak, first minimum after it, the next maximum (within 40 ms), F at AFTER_MS, v0 and the
     force at the deepest penetration (the compression's end, by a parabola through the lowest samples)."""
     t, fn = np.asarray(traj.t), np.asarray(traj.grf)[:, :, 1]
-    ts, feet = heel_strikes(traj)
-    a, f = float(ts[-1]), int(feet[-1])
+    h = post_impact_force(traj, 1e-3 * np.asarray(AFTER_MS))
+    a, f, v0 = float(h["strikes"][-1]), int(h["foot"][-1]), float(h["v0"][-1])
     y = np.asarray(traj.contact_pos)[:, f, 1]
-    v0 = float(post_impact_force(traj, (4 * (t[1] - t[0]),))["v0"][-1])
     touch = int(np.searchsorted(t, a)) - 1
     touch += int(np.argmax(y[touch:] <= 0.0))  # first sample on or below the ground
     j = touch + int(np.argmin(y[touch : touch + int(0.02 / (t[1] - t[0]))]))
@@ -66,8 +64,8 @@ def strike_history(traj, window_s: float = 0.06) -> dict:
         peak=(float(ff[ipk]), float(tt[ipk])),
         first_min=(float(post[jmin]), float(tp[jmin])),
         next_max=(float(post[jmax]), float(tp[jmax])),
-        after=[float(np.interp(1e-3 * d, tt, ff)) for d in AFTER_MS],
-        v0=float(v0),
+        after=[float(x) for x in h["force"][-1]],
+        v0=v0,
         compression_end=(float(f_end), float(t_end)),
         history=(tt, ff),
     )

@@ -60,13 +60,12 @@ def follow_gait(
     x = periodic.gait_guess(p.replace(slope=math.radians(slopes_deg[0])), config) if x0 is None else x0
     out = []
     start = time.perf_counter()
-    prev = None  # (slope, x) of the converged gait before the last one, when it is the previous slope
-    last_s = None
+    run = []  # (slope, x) of the gaits converged on consecutive slopes since the last failure
     for k, s in enumerate(slopes_deg):
         q = p.replace(slope=math.radians(float(s)))
-        if predictor and prev is not None:
-            guess = np.asarray(x) + (np.asarray(x) - prev[1]) * (float(s) - last_s) / (last_s - prev[0])
-            g = periodic.solve(q, config, guess)
+        if predictor and len(run) >= 2:
+            (s0, x0_), (s1, x1) = run[-2:]
+            g = periodic.solve(q, config, x1 + (x1 - x0_) * (float(s) - s1) / (s1 - s0))
             if not bool(g.converged):
                 g = periodic.solve(q, config, x)
         else:
@@ -85,14 +84,10 @@ def follow_gait(
         )
         out.append(rec)
         if rec["converged"]:
-            prev = (
-                (last_s, np.asarray(x))
-                if last_s is not None and out[-2:-1] and out[-2]["converged"]
-                else None
-            )
-            x, last_s = g.x, float(s)
+            x = g.x
+            run.append((float(s), rec["x"]))
         else:
-            prev = None
+            run = []
         if stream:
             el = time.perf_counter() - start
             # an unconverged solve's multipliers and COT belong to no gait: not printed as if they did

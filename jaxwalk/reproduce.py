@@ -320,6 +320,11 @@ def report_rows(r: dict) -> list[dict]:
     return rows
 
 
+def _grf_agreement(ratio: float) -> str:
+    """The -64 % claim's rule: 4B / JK within 0.15 of the paper's 0.36 agrees, any reduction partly."""
+    return "yes" if abs(ratio - 0.36) < 0.15 else "partly" if ratio < 1 else "no"
+
+
 def _rows(r: dict) -> list[dict]:
     kn, w, quick = r["knee"], r["walks"], r["quick"]
     per = r.get("periodic", {})
@@ -400,7 +405,7 @@ def _rows(r: dict) -> list[dict]:
                 )
         elif key == "grf_loading":
             raw = _ratio(w, "grf_raw")
-            agree = "yes" if abs(rat - 0.36) < 0.15 else "partly" if rat < 1 else "no"
+            agree = _grf_agreement(rat)
             why = (
                 f"raw impact peak ratio {raw:.2f}; compliant contact spreads the heel-strike impulse over "
                 "~1 ms, so neither peak is the rigid model's post-impact multiplier (see the GRF row)."
@@ -412,7 +417,7 @@ def _rows(r: dict) -> list[dict]:
         row(claim, paper, f"JK {a:.4g} {unit}, 4B {b:.4g} {unit} (4B/JK = {rat:.2f})", agree, why)
     raw, load = _ratio(w, "grf_raw"), _ratio(w, "grf_loading")
     ours = f"raw (impact) peak {100 * (raw - 1):+.0f} %, loading peak {100 * (load - 1):+.0f} %"
-    agree = "yes" if abs(load - 0.36) < 0.15 else "partly" if load < 1 else "no"
+    agree = _grf_agreement(load)
     why = (
         "jaxwalk's contact is compliant (Hunt-Crossley, k = 1e7 N/m^1.5): the raw peak grows with stiffness "
         "and the loading peak (after the impact compression) is sampled coarsely and does not converge "
@@ -429,7 +434,7 @@ def _rows(r: dict) -> list[dict]:
             f"{1e3 * RIGID_DELAY:g} ms after the strike: JK {rl['pin']['force'][-1][j]:.1f} N, 4B "
             f"{rl['fourbar']['force'][-1][j]:.1f} N ({100 * (rat - 1):+.0f} %)"
         )
-        agree = "yes" if abs(rat - 0.36) < 0.15 else "partly" if rat < 1 else "no"
+        agree = _grf_agreement(rat)
         e0 = rl["default_restitution"]
         why = (
             f"rigid-comparable force: a plastic stiff contact's, {1e3 * RIGID_DELAY:g} ms after the strike, "
