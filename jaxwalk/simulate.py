@@ -436,30 +436,46 @@ def simulate_steps(
     return _prepend(first, traj, final)
 
 
-@partial(jax.jit, static_argnames=("config", "n_out", "save_every"))
-def simulate_states(
-    params: WalkerParams, state0: State, config: WalkerConfig, n_out: int, save_every: int
-) -> State:
-    """:func:`simulate_steps` without the per-sample forces and energies: the states only.
+def simulate_state_steps(
+    params: WalkerParams, state0: State, config: WalkerConfig, n_steps: int, step_size, stop
+):
+    """``n_steps`` Radau steps whose sizes are a smooth function of the state: the states after each.
 
-    The lean rollout of the step map (:mod:`jaxwalk.step_map`), where each sample would otherwise
-    cost a full vector-field evaluation and its derivatives. Returns a :class:`State` whose leaves
-    have a leading axis of ``n_out + 1`` samples (the first is ``state0``).
+    The rollout of the step map (:mod:`jaxwalk.step_map`). An error-controlled step sequence (accept,
+    reject, a step grid) makes a result piecewise smooth in the initial state and the parameters;
+    steps ``h = step_size(state)`` with a smooth ``step_size`` keep it smooth, while following the
+    motion (short steps at a strike, long ones in free swing). Pure, not jitted (called inside the
+    step map's programs).
+
+    Args:
+        params: walker parameters.
+        state0: initial :class:`State`.
+        config: static configuration (``jac_every`` is ignored: a Newton matrix per step).
+        n_steps: static; the number of steps.
+        step_size: ``State -> h`` [s], smooth and positive.
+        stop: ``(State before, State after) -> bool``: once true, the later steps are skipped (their
+            states repeat the last one; a fatal status bit stops them too). In an unbatched call the
+            skipped steps cost nothing (``lax.cond``); under ``vmap`` they are computed and discarded.
+    Returns:
+        :class:`State` whose leaves have a leading axis of ``n_steps + 1`` (the first is ``state0``).
     """
-    if save_every % config.jac_every:
-        raise ValueError("save_every must be a multiple of config.jac_every")
-    n_blocks = save_every // config.jac_every
     params = prepare(params, config)
 
-    def out_step(st: State, _):
-        def blk(s, _):
-            return _step_block(params, config, s)[0], None
+    @jax.checkpoint
+    def one(carry, _):
+        st, done = carry
 
-        st, _ = jax.lax.scan(blk, st, None, length=n_blocks)
-        return st, st
+        def go(st: State) -> State:
+            h = step_size(st)
+            res = _robust_advance(params, config, st, h, _predicted_lu(params, config, st, h))
+            return _commit(params, config, st, h, res)[0]
+
+        run = ((st.status & FATAL) == 0) & ~done
+        new = jax.lax.cond(run, go, lambda s: s, st)
+        return (new, done | stop(st, new)), new
 
     state0 = _with_stage_guess(params, config, state0)
-    _, states = jax.lax.scan(out_step, state0, None, length=n_out)
+    _, states = jax.lax.scan(one, (state0, jnp.zeros((), bool)), None, length=n_steps)
     return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b], axis=0), state0, states)
 
 

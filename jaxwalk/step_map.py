@@ -16,11 +16,13 @@ Reduced state on the section, legs relabelled so that leg 1 is the one touching 
 x_h is removed (translation invariance: leg 1 touches down at x = 0) and y_h follows from the section
 constraint (leg 1's lowest point at the section height), so no trivial Floquet multiplier remains.
 
-The map integrates with fixed steps (:func:`jaxwalk.simulate.simulate_states`), so it is a smooth
-function of ``x`` and of the parameters (an adaptive step sequence would make it piecewise smooth and
-cap Newton's residual near the tolerance), locates the next touchdown between two samples by Newton
-on a Hermite interpolant of the samples (:func:`_hermite`: C1 when the touchdown moves to the next
-sample), and relabels the legs.
+The map integrates with steps whose size is a smooth function of the state (:func:`step_size`,
+:func:`jaxwalk.simulate.simulate_state_steps`), so it is a smooth function of ``x`` and of the
+parameters (an error-controlled step sequence would make it piecewise smooth and cap Newton's residual
+near the tolerance), while its steps follow the motion: ``p.dt`` (0.1 ms) where a foot meets or leaves
+the ground or a knee its kneecap, up to ``STEP_MAX`` (2 ms) in free swing. It stops integrating at the
+next touchdown, locates it between two samples by Newton on a Hermite interpolant of the samples
+(:func:`_hermite`: C1 when the touchdown moves to the next sample), and relabels the legs.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import jax.numpy as jnp
 
 from jaxwalk.kinematics import lowest_points
 from jaxwalk.params import WalkerConfig, WalkerParams
-from jaxwalk.simulate import make_state, prepare, simulate_states
+from jaxwalk.simulate import make_state, prepare, simulate_state_steps
 from jaxwalk.walker import acceleration
 
 N_REDUCED = 10
@@ -40,8 +42,24 @@ N_REDUCED = 10
 # within one integration step (with 10 steps per sample and a Radau event step the map jumped by that
 # step's local error whenever the touchdown moved into the next sample: central differences of the
 # period in the slope were 4e-3 off the implicit derivative at h = 1e-4 rad).
-SAVE_EVERY = 1
-N_SAMPLES = 9000  # samples searched: 0.9 s at dt = 1e-4 (default steps take 0.72-0.76 s)
+N_STEPS = 4000  # integration steps (samples) at most; the default gaits at -1 deg take 1490 (pin) and 1790
+FIXED_STEPS = 12000  # fixed steps of p.dt covering T_MAX (the reference, ``graded=False``)
+T_MAX = 1.2  # [s] no touchdown by then: none found (default steps take 0.72-0.78 s)
+STEP_MAX = 2e-3  # [s] longest integration step (free swing)
+#: [s] steps of p.dt until this long after the section (the heel strike and the trailing foot's
+#: lift-off), then a smooth ramp of width IMPACT_RAMP to the steps of :func:`step_size`
+IMPACT_WINDOW, IMPACT_RAMP = 30e-3, 1e-3
+LOOK_AHEAD = 10e-3  # [s] a foot's gap or a knee's angle is predicted this far ahead
+#: [m] the swing foot's predicted gap below which steps are p.dt, and the width of that gate
+GAP_NEAR, GAP_WIDTH = 2e-3, 2.5e-4
+#: [rad] a knee's predicted angle below which it is near its kneecap, and the gate's width
+KNEE_NEAR, KNEE_WIDTH = 3e-2, 5e-3
+#: [rad/s] a knee near its kneecap moving faster than this is striking or unlocking (steps p.dt), and
+#: the gate's width
+KNEE_FAST, KNEE_FAST_WIDTH = 0.3, 0.05
+#: [rad/s] a knee near its kneecap moving faster than this is creeping out of it (steps STEP_CREEP)
+KNEE_CREEP, KNEE_CREEP_WIDTH = 0.02, 5e-3
+STEP_CREEP = 5e-4  # [s]
 T_MIN = 0.3  # [s] the swing foot leaves the ground and flexes first: ignore earlier crossings
 EVENT_NEWTON = 8  # Newton iterations on the time within the sample interval locating the touchdown
 SECTION_WIDTHS = 20.0  # section height in ground-smoothing widths (the force scales as exp(-1.5 y / w))
@@ -114,6 +132,39 @@ def _hermite(q, v, a, d, pd, h):
     return dense
 
 
+def step_size(t, q, qd, p: WalkerParams, knee: str):
+    """Integration step [s] of the step map at time ``t`` after the section and state (q, qd).
+
+    ``p.dt`` (the fixed step of the rollouts, 0.1 ms) through every event, ``STEP_CREEP`` (0.5 ms)
+    while a knee creeps slowly out of its kneecap, ``STEP_MAX`` (2 ms) in free swing, switched by
+    smooth gates in [0, 1]: the event gate closes before ``IMPACT_WINDOW`` (the heel strike's
+    transient: the foot's stick-slip under the regularised friction makes larger steps' Newton
+    iterations diverge; and the trailing foot's lift-off), while the swing foot's gap predicted
+    ``LOOK_AHEAD`` ahead is below ``GAP_NEAR`` (the touchdown; a low mid-swing clearance), and while a
+    knee near its kneecap (predicted angle below ``KNEE_NEAR``) moves faster than ``KNEE_FAST`` (a knee
+    strike or unlock); the creep gate while such a knee moves faster than ``KNEE_CREEP`` (a locked
+    knee is slower).
+
+    Smooth in (t, q, qd) and the parameters, so the map stays smooth. Through an event the gates are
+    saturated (``h - p.dt`` ~1e-6 of ``STEP_MAX``), so the map's derivative carries almost no term
+    from the step sizes' dependence on the state: a step size that varied during events (e.g. with a
+    knee's angle on the kneecap's 1e-4 rad smoothing width) moved the map's spectral radius by 3 %.
+    Measured on the default gaits at -1 deg: 1143 (pin) and 1287 (four-bar) steps to the touchdown,
+    against 7770 and 7730 fixed steps of 0.1 ms; fixed points 8e-7 and 2e-6 from the fixed-step ones.
+    """
+    lp, lv = jax.jvp(lambda qq: lowest_points(qq, p, knee), (q,), (qd,))
+    gap = lp[1, 1] + LOOK_AHEAD * lv[1, 1]
+    quiet = jax.nn.sigmoid((t - IMPACT_WINDOW) / IMPACT_RAMP) * jax.nn.sigmoid((gap - GAP_NEAR) / GAP_WIDTH)
+    th, thd = q[jnp.array([3, 5])], qd[jnp.array([3, 5])]
+    near = jax.nn.sigmoid((KNEE_NEAR - th - LOOK_AHEAD * thd) / KNEE_WIDTH)
+    speed = jnp.sqrt(thd**2 + 1e-6)
+    fast = jax.nn.sigmoid((speed - KNEE_FAST) / KNEE_FAST_WIDTH)
+    creep = jax.nn.sigmoid((speed - KNEE_CREEP) / KNEE_CREEP_WIDTH)
+    quiet = quiet * jnp.prod(1.0 - near * fast)
+    calm = jnp.prod(1.0 - near * creep)
+    return p.dt + (STEP_CREEP - p.dt) * quiet + (STEP_MAX - STEP_CREEP) * quiet * calm
+
+
 def section_state(traj, i, foot: int):
     """Reduced section state from sample ``i`` of a trajectory, relabelled so ``foot`` is leg 1."""
     q, qd = traj.q[i], traj.qd[i]
@@ -158,20 +209,25 @@ def swing_clearance(lp, before):
     return -CLEARANCE_TEMPERATURE * jax.nn.logsumexp(y)
 
 
-def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAMPLES) -> dict:
+def step_record(
+    x, p: WalkerParams, config: WalkerConfig, n_steps: int = N_STEPS, graded: bool = True
+) -> dict:
     """One step on the touchdown section: ``x`` -> the next touchdown, legs relabelled.
 
     Args:
         x: reduced section state (10,).
-        p: parameters (``p.dt`` is the fixed step).
+        p: parameters (``p.dt`` is the shortest integration step, :func:`step_size`).
         config: static configuration.
-        n_samples: static; the longest step searched is n_samples * SAVE_EVERY * p.dt (0.9 s at the
-            default dt = 1e-4).
+        n_steps: static; integration steps at most (a touchdown later than that, or than ``T_MAX``,
+            is not found).
+        graded: static; steps of :func:`step_size` (default), or fixed steps of ``p.dt`` (the
+            reference of ``benchmarks/step_map.py``; pass ``n_steps=FIXED_STEPS``).
     Returns:
         dict: ``x_next`` (10,) = P(x); ``period`` [s]; ``dissipated`` [J] energy dissipated during the
         step; ``advance`` [m] hip displacement along the slope; ``found`` (a touchdown happened in the
         horizon); ``status`` (integrator status bits, :mod:`jaxwalk.simulate`); ``clearance`` [m]
-        the swing foot's smooth minimum height mid-swing (:func:`swing_clearance`). If no touchdown is
+        the swing foot's smooth minimum height mid-swing (:func:`swing_clearance`); ``steps`` the
+        integration steps taken (to the sample after the touchdown). If no touchdown is
         found, ``x_next`` is NaN (callers flag it; :func:`jaxwalk.limit_cycle.find_fixed_point` then
         reports non-convergence).
 
@@ -183,19 +239,39 @@ def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAM
     config = smooth_config(config)
     p = prepare(p, config)
     q, qd = full_state(x, p, knee)
-    traj = simulate_states(p, make_state(q, qd), config, n_samples, SAVE_EVERY)
     y_sec = section_height(p)
+
+    def swing_height(st):
+        return lowest_points(st.q, p, knee)[1, 1] - y_sec
+
+    def armed(st):
+        # with the scuffing gate, a touchdown needs the swing foot's contact switched on (its knee
+        # extended below scuff_angle): the push-only four-bar walker's swing foot dips below ground
+        # level mid-swing while its knee is flexed
+        return st.q[5] < p.scuff_angle if config.scuff_gate else True
+
+    def touchdown(before, after):
+        return (before.t > T_MIN) & (swing_height(before) > 0) & (swing_height(after) <= 0) & armed(after)
+
+    def stop(before, after):
+        return touchdown(before, after) | (after.t > T_MAX)
+
+    traj = simulate_state_steps(
+        p,
+        make_state(q, qd),
+        config,
+        n_steps,
+        (lambda st: step_size(st.t, st.q, st.qd, p, knee)) if graded else (lambda st: p.dt),
+        stop,
+    )
     lp = jax.vmap(lambda qq: lowest_points(qq, p, knee))(traj.q)  # (n + 1, 2, 2)
     y = lp[:, 1, 1] - y_sec
-    # with the scuffing gate, a touchdown needs the swing foot's contact switched on (its knee extended
-    # below scuff_angle): the push-only four-bar walker's swing foot dips below ground level mid-swing
-    # while its knee is flexed
-    armed = traj.q[1:, 5] < p.scuff_angle if config.scuff_gate else True
-    cross = (traj.t[:-1] > T_MIN) & (y[:-1] > 0) & (y[1:] <= 0) & armed
+    armed_after = traj.q[1:, 5] < p.scuff_angle if config.scuff_gate else True
+    cross = (traj.t[:-1] > T_MIN) & (y[:-1] > 0) & (y[1:] <= 0) & armed_after
     found = jnp.any(cross)
     k = jnp.argmax(cross)
-    h = SAVE_EVERY * p.dt
     ends = jax.tree.map(lambda a: a[jnp.stack([k, k + 1])], traj)
+    h = ends.t[1] - ends.t[0]
     acc, aux = jax.vmap(lambda qq, vv: acceleration(qq, vv, p, config))(ends.q, ends.qd)
     dense = _hermite(ends.q, ends.qd, acc, ends.dissipated, aux["p_diss"], h)
 
@@ -225,10 +301,11 @@ def step_record(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAM
         found=found,
         status=traj.status[-1],
         clearance=swing_clearance(lp, jnp.arange(lp.shape[0]) <= k),
+        steps=jnp.sum(traj.t[1:] > traj.t[:-1]),
     )
 
 
-def step_map(x, p: WalkerParams, config: WalkerConfig, n_samples: int = N_SAMPLES):
+def step_map(x, p: WalkerParams, config: WalkerConfig, n_steps: int = N_STEPS):
     """Touchdown to next touchdown, legs relabelled: ``(P(x), period [s])`` (see :func:`step_record`)."""
-    r = step_record(x, p, config, n_samples)
+    r = step_record(x, p, config, n_steps)
     return r["x_next"], r["period"]
