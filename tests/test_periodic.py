@@ -69,7 +69,8 @@ def check_gradient(g, p, cfg, name):
     is smooth but wrinkled on a fine scale: the ground force ramps up (and, at toe-off, down) with an
     e-fold time of ~2e-5 s, shorter than the 1e-4 s step, so the map's value depends on where a ramp
     falls on the time grid, with a small amplitude (the period ripples by ~4e-8 s) but a short period.
-    Measured on the pin walker along the slope: central differences of re-solved gaits are 0.85 %,
+    Measured on the fixed-step map (0.1 ms throughout; the graded map takes the same 0.1 ms steps
+    through the strikes) on the pin walker along the slope: central differences of re-solved gaits are 0.85 %,
     0.17 %, 0.05 %, 0.015 % off the implicit derivative at h = 1e-4, 3e-5, 1e-5, 1e-6 rad and
     7e-8, 1e-7, 5e-7, 2e-6 at 3e-7, 1e-7, 3e-8, 1e-8 (the last ones limited by the re-solves' 1e-13
     residuals); on the push-only four-bar walker along b1 (-14.0009 s/m): 2.4e-5, 2.6e-6, 1.2e-6 at
