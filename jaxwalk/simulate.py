@@ -438,7 +438,7 @@ def simulate_steps(
 
 def simulate_state_steps(
     params: WalkerParams, state0: State, config: WalkerConfig, n_steps: int, step_size, stop
-):
+) -> State:
     """``n_steps`` Radau steps whose sizes are a smooth function of the state: the states after each.
 
     The rollout of the step map (:mod:`jaxwalk.step_map`). An error-controlled step sequence (accept,

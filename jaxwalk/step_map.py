@@ -16,11 +16,12 @@ Reduced state on the section, legs relabelled so that leg 1 is the one touching 
 x_h is removed (translation invariance: leg 1 touches down at x = 0) and y_h follows from the section
 constraint (leg 1's lowest point at the section height), so no trivial Floquet multiplier remains.
 
-The map integrates with steps whose size is a smooth function of the state (:func:`step_size`,
+The map integrates with steps whose size is a smooth function of the time and the state (:func:`step_size`,
 :func:`jaxwalk.simulate.simulate_state_steps`), so it is a smooth function of ``x`` and of the
 parameters (an error-controlled step sequence would make it piecewise smooth and cap Newton's residual
 near the tolerance), while its steps follow the motion: ``p.dt`` (0.1 ms) where a foot meets or leaves
-the ground or a knee its kneecap, up to ``STEP_MAX`` (2 ms) in free swing. It stops integrating at the
+the ground or a knee strikes or unlocks, ``STEP_CREEP`` (0.5 ms) while a knee creeps out of its
+kneecap, up to ``STEP_MAX`` (2 ms) in free swing. It stops integrating at the
 next touchdown, locates it between two samples by Newton on a Hermite interpolant of the samples
 (:func:`_hermite`: C1 when the touchdown moves to the next sample), and relabels the legs.
 """
@@ -42,7 +43,7 @@ N_REDUCED = 10
 # within one integration step (with 10 steps per sample and a Radau event step the map jumped by that
 # step's local error whenever the touchdown moved into the next sample: central differences of the
 # period in the slope were 4e-3 off the implicit derivative at h = 1e-4 rad).
-N_STEPS = 4000  # integration steps (samples) at most; the default gaits at -1 deg take 1490 (pin) and 1790
+N_STEPS = 4000  # integration steps (samples) at most; the default gaits at -1 deg take 1143 (pin) and 1287
 FIXED_STEPS = 12000  # fixed steps of p.dt covering T_MAX (the reference, ``graded=False``)
 T_MAX = 1.2  # [s] no touchdown by then: none found (default steps take 0.72-0.78 s)
 STEP_MAX = 2e-3  # [s] longest integration step (free swing)
@@ -157,7 +158,7 @@ def step_size(t, q, qd, p: WalkerParams, knee: str):
     quiet = jax.nn.sigmoid((t - IMPACT_WINDOW) / IMPACT_RAMP) * jax.nn.sigmoid((gap - GAP_NEAR) / GAP_WIDTH)
     th, thd = q[jnp.array([3, 5])], qd[jnp.array([3, 5])]
     near = jax.nn.sigmoid((KNEE_NEAR - th - LOOK_AHEAD * thd) / KNEE_WIDTH)
-    speed = jnp.sqrt(thd**2 + 1e-6)
+    speed = jnp.sqrt(thd**2 + 1e-6)  # |theta_k'| smoothed at 1e-3 rad/s
     fast = jax.nn.sigmoid((speed - KNEE_FAST) / KNEE_FAST_WIDTH)
     creep = jax.nn.sigmoid((speed - KNEE_CREEP) / KNEE_CREEP_WIDTH)
     quiet = quiet * jnp.prod(1.0 - near * fast)
@@ -195,7 +196,11 @@ def swing_clearance(lp, before):
     :func:`jaxwalk.gait.step_descriptors`' ``clearance``, which excludes lift-off and touchdown. The
     minimum lies mid-window, so samples entering or leaving it change the sum by exp(-(mm / um)) only,
     and the value is a smooth function of the state and the parameters (the sampled minimum is not:
-    it moves from sample to sample). It lies a few T below the sampled minimum. The four-bar
+    it moves from sample to sample). It lies a few T below the sampled minimum. That holds where
+    neighbouring samples differ by less than T: the step map samples every p.dt (0.1 ms) while the
+    swing foot is predicted within ``GAP_NEAR`` (2 mm) of the ground (:func:`step_size`), and up to
+    ``STEP_MAX`` (2 ms, ~10 um of height) apart above that, where the soft minimum follows the lowest
+    sample (a clearance of millimetres, which no objective penalises). The four-bar
     walker's foot may pass below ground level there (negative clearance) while its flexed knee keeps
     its contact off.
 
