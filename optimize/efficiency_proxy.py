@@ -57,7 +57,21 @@ def spearman(a, b) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
-def study(n_designs: int, sigma: float, seed: int, stream=sys.stderr) -> list[dict]:
+def _save(rows: list[dict], path: Path | None):
+    if path is not None:
+        path.write_text(json.dumps(rows, indent=1, default=float))
+
+
+def study(n_designs: int, sigma: float, seed: int, stream=None, path: Path | None = None) -> list[dict]:
+    """Follow each design's gait and collect the rows; with ``path``, the rows so far are written there
+    after every design (an interrupted study keeps what it measured). ``stream``: progress lines
+    (default stderr; False for none)."""
+    stream = sys.stderr if stream is None else stream
+
+    def say(text):
+        if stream is not False:
+            print(text, file=stream)
+
     base = default_params(-1.0)
     cfg = WalkerConfig(knee="fourbar")
     par = make_parametrization(base)
@@ -72,7 +86,8 @@ def study(n_designs: int, sigma: float, seed: int, stream=sys.stderr) -> list[di
             gaits = continuation.follow_gait(p, cfg, SLOPES, stream=False)
         except ValueError as err:  # fell while walking for the first guess
             rows.append(dict(design=i, z=z.tolist(), links=links, error=str(err)))
-            print(f"[design {i}] no gait at -1 deg: {err}", file=stream)
+            say(f"[design {i}] no gait at -1 deg: {err}")
+            _save(rows, path)
             continue
         for g in gaits:
             g["stable"] = g["converged"] and g["spectral_radius"] < 1.0
@@ -94,10 +109,10 @@ def study(n_designs: int, sigma: float, seed: int, stream=sys.stderr) -> list[di
             row[f"rho({s:+.1f})"] = g["spectral_radius"] if ok else float("nan")
             row[f"lam_re({s:+.1f})"] = float(np.max(np.real(g["multipliers"]))) if ok else float("nan")
         rows.append(row)
-        print(
+        _save(rows, path)
+        say(
             f"[design {i}] b = {', '.join(f'{1e3 * b:.3f}' for b in links)} mm: shallowest stable "
-            f"{row['shallowest_stable_deg']} deg ({loss['how']}), {row['seconds']:.0f} s",
-            file=stream,
+            f"{row['shallowest_stable_deg']} deg ({loss['how']}), {row['seconds']:.0f} s"
         )
     return rows
 
@@ -160,10 +175,12 @@ def main(argv=None) -> int:
     if not args.sigma > 0:
         ap.error(f"--sigma must be positive, got {args.sigma}")
     t0 = time.perf_counter()
-    rows = study(args.designs, args.sigma, args.seed)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "proxy.json").write_text(json.dumps(rows, indent=1, default=float))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        ap.error(f"--out: cannot create {out}: {err}")
+    rows = study(args.designs, args.sigma, args.seed, path=out / "proxy.json")
     print(report(rows))
     print(f"\n{time.perf_counter() - t0:.0f} s; wrote {out / 'proxy.json'}")
     return 0

@@ -43,3 +43,40 @@ def test_report_ranks_by_the_crossing_and_lists_designs_without_a_gait(tmp_path,
     assert "Spearman" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         ep.main(["--report", str(tmp_path / "missing.json")])
+
+
+def test_study_writes_its_rows_after_every_design(tmp_path, monkeypatch):
+    """With continuation.follow_gait replaced by a stand-in (the real one takes ~100 s per design):
+    the rows are saved after each design, a design whose walk falls is a row with its error."""
+    calls = []
+
+    def follow(p, cfg, slopes, stream=None):
+        calls.append(float(p.b4))
+        if len(calls) == 2:
+            raise ValueError("fell at step 3")
+        saved = json.loads((tmp_path / "proxy.json").read_text()) if len(calls) > 1 else []
+        assert len(saved) == len(calls) - 1  # what came before is already on disk
+        return [
+            dict(
+                slope_deg=float(s),
+                converged=True,
+                spectral_radius=1.5 + s,
+                multipliers=np.array([1.5 + s]),
+                stability="stable" if s < -0.5 else "unstable: a multiplier beyond +1 (fold / saddle)",
+            )
+            for s in slopes
+        ]
+
+    monkeypatch.setattr(ep.continuation, "follow_gait", follow)
+    rows = ep.study(3, 0.5, 0, stream=False, path=tmp_path / "proxy.json")
+    assert [("error" in r) for r in rows] == [False, True, False]
+    assert json.loads((tmp_path / "proxy.json").read_text())[1]["error"] == "fell at step 3"
+    assert rows[0]["shallowest_stable_deg"] == pytest.approx(-0.55)
+    assert rows[0]["crossing_deg"] == pytest.approx(-0.5)
+
+
+def test_an_output_folder_that_is_a_file_is_a_clear_error(tmp_path, capsys):
+    (tmp_path / "taken").write_text("")
+    with pytest.raises(SystemExit):
+        ep.main(["--designs", "1", "--out", str(tmp_path / "taken")])
+    assert "--out: cannot create" in capsys.readouterr().err
