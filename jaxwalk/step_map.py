@@ -249,17 +249,17 @@ def step_record(
     def swing_height(st):
         return lowest_points(st.q, p, knee)[1, 1] - y_sec
 
-    def armed(st):
-        # with the scuffing gate, a touchdown needs the swing foot's contact switched on (its knee
-        # extended below scuff_angle): the push-only four-bar walker's swing foot dips below ground
-        # level mid-swing while its knee is flexed
-        return st.q[5] < p.scuff_angle if config.scuff_gate else True
-
-    def touchdown(before, after):
-        return (before.t > T_MIN) & (swing_height(before) > 0) & (swing_height(after) <= 0) & armed(after)
+    def touchdown(t0, y0, y1, q1):
+        # the swing foot descends through the section between two samples (heights y0, y1 above it);
+        # with the scuffing gate, its contact must be switched on (knee extended below scuff_angle):
+        # the push-only four-bar walker's swing foot dips below ground level mid-swing while its
+        # knee is flexed
+        armed = q1[..., 5] < p.scuff_angle if config.scuff_gate else True
+        return (t0 > T_MIN) & (y0 > 0) & (y1 <= 0) & armed
 
     def stop(before, after):
-        return touchdown(before, after) | (after.t > T_MAX)
+        crossed = touchdown(before.t, swing_height(before), swing_height(after), after.q)
+        return crossed | (after.t > T_MAX)
 
     traj = simulate_state_steps(
         p,
@@ -271,8 +271,7 @@ def step_record(
     )
     lp = jax.vmap(lambda qq: lowest_points(qq, p, knee))(traj.q)  # (n + 1, 2, 2)
     y = lp[:, 1, 1] - y_sec
-    armed_after = traj.q[1:, 5] < p.scuff_angle if config.scuff_gate else True
-    cross = (traj.t[:-1] > T_MIN) & (y[:-1] > 0) & (y[1:] <= 0) & armed_after
+    cross = touchdown(traj.t[:-1], y[:-1], y[1:], traj.q[1:])
     found = jnp.any(cross)
     k = jnp.argmax(cross)
     ends = jax.tree.map(lambda a: a[jnp.stack([k, k + 1])], traj)
