@@ -19,3 +19,20 @@ jax.config.update(
     "jax_compilation_cache_dir", os.environ.get("JAX_COMPILATION_CACHE_DIR", str(REPO_ROOT / ".jax_cache"))
 )
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+
+
+#: most pytest-xdist workers ``-n auto`` starts: each worker compiles its own programs (1-3 GB of
+#: memory for the largest), and the suite's ~30 files give little to more than a few workers
+MAX_WORKERS = 4
+
+
+def pytest_xdist_auto_num_workers(config):
+    """Workers for ``-n auto``: the cores this process may run on, at most :data:`MAX_WORKERS`.
+
+    One core gives 0 (no workers: the tests run in this process, without xdist's start-up).
+    """
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return 0 if cores < 2 else min(cores, MAX_WORKERS)
