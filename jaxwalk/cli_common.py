@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import re
 import sys
 import tempfile
@@ -298,3 +299,37 @@ def check_walker(p: WalkerParams, config: WalkerConfig, blame: dict) -> WalkerPa
         if not flags:  # the built-in sets are valid: a field derived from a changed one is at fault
             flags = [v for v in blame.values() if v.startswith(("--param", "--dt"))]
         raise BadInput(f"{', '.join(flags)}: {msg}" if flags else msg) from None
+
+
+def add_cpu_devices(parser, what: str) -> None:
+    """The ``--cpu-devices N`` option (default: every core; see :func:`split_cpu`)."""
+    parser.add_argument(
+        "--cpu-devices",
+        type=int,
+        default=None,
+        help=f"split the CPU into this many host devices, {what} (default: the number of cores; "
+        "1 = off; ignored when XLA_FLAGS already sets a device count)",
+    )
+
+
+def split_cpu(n: int | None) -> None:
+    """Expose the CPU as ``n`` host devices (default: the cores this process may use) for batched work.
+
+    A single CPU device runs a batched simulation on one core (its small per-member operations do not
+    use XLA's intra-op threads): two forced host devices on a 2-core machine gave 1.91x with the
+    second core free (benchmarks/sweep.py; nothing when other work keeps it busy). Sets
+    ``--xla_force_host_platform_device_count`` in ``XLA_FLAGS``, which takes effect only before JAX
+    starts its backend (true when a command starts); left alone when the backend is running already
+    (a command called in-process, as the tests do: the flag would only leak into subprocesses) or when
+    the user's XLA_FLAGS set a device count. Computations that are not split run on the first device.
+    """
+    from jaxwalk._xla import _backend_running
+
+    if n is None:
+        try:
+            n = len(os.sched_getaffinity(0))
+        except AttributeError:  # not on Linux
+            n = os.cpu_count() or 1
+    flags = os.environ.get("XLA_FLAGS", "")
+    if n > 1 and "xla_force_host_platform_device_count" not in flags and not _backend_running():
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()

@@ -35,12 +35,15 @@ def add_reproduce(subparsers) -> None:
     )
     parser.add_argument("--quick", action="store_true", help="reduced resolution (minutes, for CI)")
     cc.add_walker_options(parser)
+    cc.add_cpu_devices(parser, "the 100-step protocol's walks split over them")
     parser.set_defaults(func=run_reproduce)
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
     """Handler of ``jaxwalk reproduce``."""
     try:
+        cc.check_at_least(args.cpu_devices, 1, "--cpu-devices")
+        cc.split_cpu(args.cpu_devices)  # before anything starts JAX's backend (the parameters are arrays)
         p, blame = cc.walker_params(args, -1.0, forbid={"slope": _SLOPE})
         # the knee kind here only picks the checks: the four-bar's assembly check covers both walkers
         config = cc.walker_config(args, "fourbar")

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import tomllib
 from pathlib import Path
 
@@ -92,13 +91,7 @@ def add_sweep(subparsers) -> None:
     mode.add_argument(
         "--overwrite", action="store_true", help="delete an existing sweep's results, start again"
     )
-    parser.add_argument(
-        "--cpu-devices",
-        type=int,
-        default=None,
-        help="split the CPU into this many host devices, each chunk sharded over them (default: the "
-        "number of cores; 1 = off; ignored when XLA_FLAGS already sets a device count)",
-    )
+    cc.add_cpu_devices(parser, "each chunk sharded over them")
     parser.add_argument("--no-plots", action="store_true", help="skip the plots")
     parser.add_argument("--stop-after", type=int, default=None, help=argparse.SUPPRESS)  # tests: k chunks
     parser.set_defaults(func=run_sweep)
@@ -214,22 +207,6 @@ def build_sweep(cfg: dict):
     return make(base, config, cfg["axes"]), walk
 
 
-def split_cpu(n: int | None) -> None:
-    """Expose the CPU as ``n`` host devices (default ``os.cpu_count()``) so that chunks use every core.
-
-    A single CPU device runs a batched simulation on one core (its small per-member operations do not
-    use XLA's intra-op threads): two forced host devices on a 2-core machine gave 1.91x with the
-    second core free (benchmarks/sweep.py; nothing when other work keeps it busy). Sets
-    ``--xla_force_host_platform_device_count`` in ``XLA_FLAGS``, which takes effect only if JAX has
-    not started its backend yet (true when the command starts) and is left alone when the user's
-    XLA_FLAGS already set it.
-    """
-    n = (os.cpu_count() or 1) if n is None else n
-    flags = os.environ.get("XLA_FLAGS", "")
-    if n > 1 and "xla_force_host_platform_device_count" not in flags:
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
-
-
 def run_sweep(args: argparse.Namespace) -> int:
     """Handler of ``jaxwalk sweep``."""
     try:
@@ -237,7 +214,7 @@ def run_sweep(args: argparse.Namespace) -> int:
         cc.check_at_least(args.stop_after, 0, "--stop-after")
     except cc.BadInput as e:
         return cc.fail("sweep", str(e))
-    split_cpu(args.cpu_devices)  # before anything starts JAX's backend (the presets create arrays)
+    cc.split_cpu(args.cpu_devices)  # before anything starts JAX's backend (the presets create arrays)
     try:
         cfg = load_config(args)
         spec, walk = build_sweep(cfg)

@@ -105,24 +105,70 @@ def follow_gait(
 
 
 @functools.cache
-def _walker(config: WalkerConfig, n_out: int, batched: str = "map"):
-    """One compiled program of adaptive walks over (slope, q0, qd0), once per (config, n_out, batched).
+def _walker(config: WalkerConfig, n_out: int, batched: str = "map", devices: tuple = ()):
+    """One compiled program of adaptive walks over (slope, q0, qd0), per (config, n_out, batched, devices).
 
     ``batched="map"`` (the default) runs the members one after the other inside the program
     (``lax.map``): each keeps its own step sizes and takes only the branches it needs. ``"vmap"``
     runs them in lockstep, every output interval waiting for the slowest member and every
     ``lax.cond`` fallback computed for all: measured on 17 slopes of 100 steps (the pin walker, one
     core, quiet machine), the map ran in 46.7 s and vmap in 209.1 s (compile 8.6 s and 13.4 s).
+    Several ``devices``: ``shard_map`` over a 1-D mesh, each device running its contiguous block of
+    members (the member count must be a multiple of the device count: :func:`walk_slopes` pads).
     """
 
     def one(p, slope, q, qd):
         return simulate_adaptive(p.replace(slope=slope), make_state(q, qd), config, n_out, WALK_OUT_DT)
 
     if batched == "vmap":
-        return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0)))
-    if batched != "map":
+        f = jax.vmap(one, in_axes=(None, 0, 0, 0))
+    elif batched == "map":
+
+        def f(p, slopes, q, qd):
+            return jax.lax.map(lambda a: one(p, *a), (slopes, q, qd))
+    else:
         raise ValueError(f"batched must be 'map' or 'vmap', got {batched!r}")
-    return jax.jit(lambda p, slopes, q, qd: jax.lax.map(lambda a: one(p, *a), (slopes, q, qd)))
+    if len(devices) > 1:
+        P = jax.sharding.PartitionSpec
+        mesh = jax.sharding.Mesh(np.asarray(devices), ("batch",))
+        spec = P("batch")
+        # check_vma=False: p is replicated while the loop carries vary per device (each device's block
+        # is independent, so there is nothing for the check to protect)
+        f = jax.shard_map(f, mesh=mesh, in_specs=(P(), spec, spec, spec), out_specs=spec, check_vma=False)
+    return jax.jit(f)
+
+
+def device_order(n: int, n_devices: int) -> np.ndarray:
+    """Member order for a device split: ``n`` members padded to a multiple of ``n_devices``, dealt out.
+
+    Returns the (padded) indices into the members (a padding slot repeats the last member) such that
+    device ``d``'s contiguous block holds members ``d, d + n_devices, d + 2 n_devices, ...``: neighbouring
+    slopes, which walk about as long, go to different devices, so a run of early falls (the shallow end
+    of a protocol) does not leave one device idle.
+    """
+    if n < 1 or n_devices < 1:
+        raise ValueError(f"device_order: need n >= 1 and n_devices >= 1, got {n}, {n_devices}")
+    m = -(-n // n_devices)  # members per device
+    dealt = np.arange(m * n_devices).reshape(m, n_devices).T.reshape(-1)
+    return np.minimum(dealt, n - 1)
+
+
+def protocol_starts(gaits: list[dict]) -> list[np.ndarray]:
+    """Start states of the paper's protocol from :func:`follow_gait` records: each slope starts from the
+    previous slope's periodic gait (the first from its own), or from the last converged one before it
+    where that solve failed (an unconverged record's ``x`` belongs to no gait; it may be NaN).
+
+    Raises:
+        ValueError: the first slope's gait did not converge (nothing to start from).
+    """
+    if not gaits or not gaits[0]["converged"]:
+        raise ValueError("protocol_starts: the first slope's periodic gait did not converge")
+    starts, last = [], gaits[0]["x"]
+    for g in gaits:
+        starts.append(last)
+        if g["converged"]:
+            last = g["x"]
+    return starts
 
 
 def section_states_to_q(xs, p: WalkerParams, config: WalkerConfig, slopes_deg):
@@ -135,8 +181,34 @@ def section_states_to_q(xs, p: WalkerParams, config: WalkerConfig, slopes_deg):
     return np.stack(qs), np.stack(qds)
 
 
+def walk_batch(
+    p: WalkerParams, config: WalkerConfig, slopes_deg, q0, qd0, n_steps: int, batched="map", devices=None
+):
+    """The batched walks of :func:`walk_slopes` (arguments as there): a host-side (numpy) batched
+    :class:`~jaxwalk.simulate.Trajectory`, member ``i`` at index ``i`` whatever the device split."""
+    slopes = jnp.deg2rad(jnp.asarray(slopes_deg, jnp.float64))
+    n = int(slopes.shape[0])
+    devices = tuple(jax.local_devices() if devices is None else devices)[:n]  # no device without a member
+    order = device_order(n, len(devices))
+    n_out = int(math.ceil(n_steps * SECONDS_PER_STEP / WALK_OUT_DT))
+    q0, qd0 = jnp.asarray(q0), jnp.asarray(qd0)
+    traj = _walker(config, n_out, batched, devices if len(devices) > 1 else ())(
+        p, slopes[order], q0[order], qd0[order]
+    )
+    first = np.zeros(n, int)  # where each member's walk sits in the padded, dealt batch
+    first[order[::-1]] = np.arange(len(order))[::-1]
+    return jax.tree.map(lambda a: np.asarray(a)[first], traj)
+
+
 def walk_slopes(
-    p: WalkerParams, config: WalkerConfig, slopes_deg, q0, qd0, n_steps: int = 100, batched: str = "map"
+    p: WalkerParams,
+    config: WalkerConfig,
+    slopes_deg,
+    q0,
+    qd0,
+    n_steps: int = 100,
+    batched: str = "map",
+    devices=None,
 ) -> list[dict]:
     """The paper's protocol: steps walked (out of ``n_steps``) on each slope, in one compiled call.
 
@@ -148,14 +220,14 @@ def walk_slopes(
         n_steps: steps to walk; horizon ``n_steps * SECONDS_PER_STEP``.
         batched: ``"map"`` (members one after the other in one program) or ``"vmap"`` (lockstep):
             see :func:`_walker`.
+        devices: devices to split the members over (default ``jax.local_devices()``: every core when
+            the CPU is split into host devices, as the commands do; one device otherwise). Each
+            member's result does not depend on the split.
     Returns:
         one dict per slope: ``slope_deg``, ``steps`` (walked, capped at ``n_steps``), ``stable``
         (``steps >= n_steps`` and no fall), ``status`` (text: "ok" or why it fell and when).
     """
-    slopes = jnp.deg2rad(jnp.asarray(slopes_deg, jnp.float64))
-    n_out = int(math.ceil(n_steps * SECONDS_PER_STEP / WALK_OUT_DT))
-    traj = _walker(config, n_out, batched)(p, slopes, jnp.asarray(q0), jnp.asarray(qd0))
-    traj = jax.tree.map(np.asarray, traj)
+    traj = walk_batch(p, config, slopes_deg, q0, qd0, n_steps, batched, devices)
     out = []
     for i, s in enumerate(np.asarray(slopes_deg, float)):
         st, t = traj.status[i], traj.t[i]

@@ -176,7 +176,14 @@ def periodic_numbers(knee: str, stream, p=None, config=None) -> dict:
 
 
 def slope_study(knee: str, slopes, n_steps: int, gait0, stream, p=None, config=None) -> dict:
-    """Fig. 8 for one knee: followed periodic gaits (if ``gait0``) and steps walked per slope."""
+    """Fig. 8 for one knee: followed periodic gaits (if ``gait0``) and steps walked per slope.
+
+    Each slope's walk starts from the previous slope's periodic gait (:func:`jaxwalk.continuation.
+    protocol_starts`); without ``gait0``, or when the first slope's gait was not found, from the
+    walker's initial state.
+    """
+    import jax
+
     from jaxwalk import continuation, initial
 
     p, cfg = _walker(knee, p, config)
@@ -185,16 +192,16 @@ def slope_study(knee: str, slopes, n_steps: int, gait0, stream, p=None, config=N
         gaits = continuation.follow_gait(p, cfg, slopes, x0=gait0.x, stream=stream)
         out["gaits"] = gaits
         out["loss"] = continuation.loss_of_stability(gaits)
-        # each slope starts from the previous slope's periodic gait (the first from its own)
-        xs = [gaits[0]["x"]] + [g["x"] for g in gaits[:-1]]
-        q0, qd0 = continuation.section_states_to_q(xs, p, cfg, slopes)
-    else:
+    if gait0 is not None and gaits[0]["converged"]:
+        q0, qd0 = continuation.section_states_to_q(continuation.protocol_starts(gaits), p, cfg, slopes)
+    else:  # no gait to start from: every slope from the walker's initial state
         s0 = initial.initial_state(p, knee)
         q0 = np.repeat(np.asarray(s0.q)[None], len(slopes), axis=0)
         qd0 = np.repeat(np.asarray(s0.qd)[None], len(slopes), axis=0)
     start = time.perf_counter()
     print(
-        f"[{knee}] walking {n_steps} steps on {len(slopes)} slopes (one compiled call) ...",
+        f"[{knee}] walking {n_steps} steps on {len(slopes)} slopes (one compiled call, "
+        f"{min(len(slopes), jax.local_device_count())} device(s)) ...",
         file=stream,
         flush=True,
     )

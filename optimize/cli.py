@@ -176,7 +176,11 @@ def check_flags(args) -> None:
     """The flags' values, before anything is read or computed (``BadInput`` naming the flag)."""
     from jaxwalk import cli_common as cc
 
-    for flag, v in (("--iters", args.iters), ("--walk-steps", args.walk_steps)):
+    for flag, v in (
+        ("--iters", args.iters),
+        ("--walk-steps", args.walk_steps),
+        ("--cpu-devices", getattr(args, "cpu_devices", None)),
+    ):
         cc.check_at_least(v, 1, flag)
     cc.check_positive(args.lr, "--lr")
     cc.check_positive(args.rho_max, "--rho-max")
@@ -221,6 +225,12 @@ def _add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--slopes-deg", type=float, nargs="+", help="slopes of the verification continuation")
     ap.add_argument("--walk-steps", type=int, help="steps of the plain verification walk (default 100)")
     ap.add_argument("--no-verify", action="store_true", help="skip the verification and the comparison")
+    ap.add_argument(
+        "--cpu-devices",
+        type=int,
+        help="split the CPU into this many host devices, the verification's protocol walks split over "
+        "them (default: the number of cores; 1 = off)",
+    )
 
 
 def _main(args) -> int:
@@ -229,6 +239,7 @@ def _main(args) -> int:
     prog = getattr(args, "prog", "python -m optimize")
     try:
         check_flags(args)
+        cc.split_cpu(getattr(args, "cpu_devices", None))  # before JAX starts its backend (walker parameters)
         cfg = settings(args)
         _check_walker(cfg, args)
         out = cfg["report"]["out"]

@@ -108,6 +108,7 @@ def test_a_bad_input_leaves_no_output_folder(tmp_path, capsys):
         (["optimize", "--iters", "0"], "--iters must be at least 1, got 0"),
         (["optimize", "--iters", "-2"], "--iters must be at least 1, got -2"),
         (["optimize", "--walk-steps", "0"], "--walk-steps must be at least 1, got 0"),
+        (["optimize", "--cpu-devices", "0"], "--cpu-devices must be at least 1, got 0"),
         (["optimize", "--lr", "0"], "--lr must be a positive number, got 0.0"),
         (["optimize", "--w-impact", "-1"], "--w-impact must be a finite number >= 0, got -1.0"),
         (["optimize", "--slope-deg", "inf"], "--slope-deg must be finite, got inf"),
@@ -116,6 +117,7 @@ def test_a_bad_input_leaves_no_output_folder(tmp_path, capsys):
         (["sweep", "--param", "slope_deg=-1,-2", "--t-final", "0"], "--t-final must be a positive number"),
         (["sweep", "--param", "slope_deg=-1,-2", "--steps", "2", "--chunk", "0"], "--chunk: the chunk size"),
         (["sweep", "--param", "slope_deg=-1,-2", "--steps", "2", "--cpu-devices", "0"], "--cpu-devices must"),
+        (["reproduce", "--quick", "--cpu-devices", "0"], "--cpu-devices must"),
     ],
 )
 def test_counts_and_numbers(argv, message, capsys):

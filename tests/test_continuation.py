@@ -1,10 +1,17 @@
 """Slope continuation bookkeeping on hand-made records (the solves themselves: test_periodic)."""
 
 import math
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
 import pytest
 
 from jaxwalk.continuation import last_stable, loss_of_stability
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 def _gait(slope, rho, converged=True, stability=None):
@@ -36,31 +43,103 @@ def test_last_stable_walk_is_before_the_first_failure():
     assert last_stable([dict(slope_deg=-1.0, stable=False)]) is None
 
 
-def test_walk_slopes_members_equal_single_walks():
-    """The map over slopes runs each member as its own walk: its states equal a single call's."""
+def test_device_order_deals_neighbours_to_different_devices_and_pads_with_the_last():
+    from jaxwalk.continuation import device_order
 
+    assert device_order(5, 2).tolist() == [0, 2, 4, 1, 3, 4]  # device 0: 0, 2, 4; device 1: 1, 3, pad
+    assert device_order(4, 1).tolist() == [0, 1, 2, 3]
+    assert device_order(1, 3).tolist() == [0, 0, 0]
+    with pytest.raises(ValueError, match="n >= 1"):
+        device_order(0, 2)
+
+
+SLOPES = (-1.0, -0.6, -0.8)  # three members: on two devices one is a padding copy
+WALK_STEPS = 2
+
+_SPLIT = textwrap.dedent(
+    """
+    import os, sys
+    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+    import jax
+    jax.config.update("jax_compilation_cache_dir", sys.argv[2])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+    import numpy as np
+    sys.path.insert(0, "tests")
+    from test_continuation import _protocol_inputs
+    from jaxwalk import continuation as c
+    assert len(jax.local_devices()) == 2, jax.local_devices()
+    args = _protocol_inputs()
+    traj = c.walk_batch(*args)
+    recs = c.walk_slopes(*args)
+    np.savez(sys.argv[1], q=traj.q, t=traj.t, steps=[r["steps"] for r in recs])
+    """
+)
+
+
+def _protocol_inputs():
+    """(p, config, slopes, q0, qd0, n_steps) of a short protocol: the pin walker from rest on SLOPES."""
+    import numpy as np
+
+    from jaxwalk.initial import initial_state
+    from jaxwalk.params import WalkerConfig
+    from jaxwalk.presets import default_params
+
+    p, cfg = default_params(-1.0), WalkerConfig(knee="pin")
+    s0 = initial_state(p, "pin")
+    n = len(SLOPES)
+    return (
+        p,
+        cfg,
+        np.array(SLOPES),
+        np.tile(np.asarray(s0.q), (n, 1)),
+        np.tile(np.asarray(s0.qd), (n, 1)),
+        WALK_STEPS,
+    )
+
+
+def test_walk_slopes_members_equal_single_walks_on_one_device_and_split_over_two(tmp_path):
+    """The map over slopes runs each member as its own walk: its states equal a single call's, on one
+    device and split over two forced host devices (a subprocess: XLA_FLAGS must be set before jax
+    starts), where the members are dealt out and padded."""
     import jax.numpy as jnp
     import numpy as np
 
     from jaxwalk import continuation as c
-    from jaxwalk.initial import initial_state
-    from jaxwalk.params import WalkerConfig
-    from jaxwalk.presets import default_params
     from jaxwalk.simulate import make_state, simulate_adaptive
 
-    p, cfg = default_params(-1.0), WalkerConfig(knee="pin")
-    s0 = initial_state(p, "pin")
-    slopes = np.array([-1.0, -0.6])
-    q0, qd0 = np.tile(np.asarray(s0.q), (2, 1)), np.tile(np.asarray(s0.qd), (2, 1))
-    recs = c.walk_slopes(p, cfg, slopes, q0, qd0, n_steps=2)
-    assert [r["steps"] for r in recs] == [2, 2] and all(r["stable"] for r in recs), recs
-    n_out = int(math.ceil(2 * c.SECONDS_PER_STEP / c.WALK_OUT_DT))
-    many = c._walker(cfg, n_out)(p, jnp.deg2rad(jnp.asarray(slopes)), jnp.asarray(q0), jnp.asarray(qd0))
-    for i, s in enumerate(slopes):
-        one = simulate_adaptive(
+    p, cfg, slopes, q0, qd0, n_steps = _protocol_inputs()
+    out = tmp_path / "split.npz"
+    cache = os.environ.get("JAX_COMPILATION_CACHE_DIR", str(REPO_ROOT / ".jax_cache"))
+    run = subprocess.Popen(  # runs beside the in-process walks below
+        [sys.executable, "-c", _SPLIT, str(out), cache],
+        cwd=REPO_ROOT,
+        env=dict(os.environ, PYTHONPATH=str(REPO_ROOT)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    recs = c.walk_slopes(p, cfg, slopes, q0, qd0, n_steps)
+    assert [r["steps"] for r in recs] == [2, 2, 2] and all(r["stable"] for r in recs), recs
+    many = c.walk_batch(p, cfg, slopes, q0, qd0, n_steps)
+    n_out = int(math.ceil(n_steps * c.SECONDS_PER_STEP / c.WALK_OUT_DT))
+    singles = [
+        simulate_adaptive(
             p.replace(slope=math.radians(s)), make_state(q0[i], qd0[i]), cfg, n_out, c.WALK_OUT_DT
         )
-        np.testing.assert_allclose(np.asarray(many.q[i]), np.asarray(one.q), rtol=0, atol=1e-12)
+        for i, s in enumerate(slopes)
+    ]
+    for i, one in enumerate(singles):
+        np.testing.assert_allclose(many.q[i], np.asarray(one.q), rtol=0, atol=1e-12)
+    _, err = run.communicate()
+    assert run.returncode == 0, err[-3000:]
+    split = np.load(out)
+    assert split["steps"].tolist() == [2, 2, 2]
+    for i, one in enumerate(singles):
+        np.testing.assert_allclose(
+            split["q"][i], np.asarray(one.q), rtol=0, atol=1e-12, err_msg=f"member {i}"
+        )
+        np.testing.assert_array_equal(split["t"][i], np.asarray(one.t))
+    assert jnp.asarray(many.q).shape[0] == len(slopes)
 
 
 @pytest.mark.slow
@@ -83,3 +162,20 @@ def test_follow_gait_secant_predictor_finds_the_same_gaits():
         assert ra["converged"] and rb["converged"]
         np.testing.assert_allclose(rb["x"], ra["x"], rtol=0, atol=1e-9)
         assert abs(rb["spectral_radius"] - ra["spectral_radius"]) < 1e-7
+
+
+def test_protocol_starts_from_the_previous_converged_gait():
+    import numpy as np
+
+    from jaxwalk.continuation import protocol_starts
+
+    gaits = [
+        dict(converged=True, x=np.array([1.0])),
+        dict(converged=False, x=np.array([np.nan])),
+        dict(converged=True, x=np.array([3.0])),
+        dict(converged=True, x=np.array([4.0])),
+    ]
+    # slope 0 from its own gait; slope 2 skips the failed solve at slope 1 (its x is NaN)
+    assert [float(x[0]) for x in protocol_starts(gaits)] == [1.0, 1.0, 1.0, 3.0]
+    with pytest.raises(ValueError, match="first slope"):
+        protocol_starts([dict(converged=False, x=np.array([np.nan]))])

@@ -421,16 +421,21 @@ def test_cli_sweep_bad_input_exits_2_with_a_message(tmp_path, capsys, toml, argv
     assert not (tmp_path / "out").exists()
 
 
-def test_split_cpu_sets_the_host_device_count_unless_the_user_did(monkeypatch):
-    from jaxwalk import cli_sweep
+def test_split_cpu_sets_the_host_device_count_unless_the_user_or_a_running_backend_did(monkeypatch):
+    from jaxwalk import _xla
+    from jaxwalk import cli_common as cc
 
+    monkeypatch.setattr(_xla, "_backend_running", lambda: False)  # as when a command starts
     monkeypatch.setenv("XLA_FLAGS", "--xla_dump_to=/tmp/x")
-    cli_sweep.split_cpu(3)
+    cc.split_cpu(3)
     assert os.environ["XLA_FLAGS"] == "--xla_dump_to=/tmp/x --xla_force_host_platform_device_count=3"
-    cli_sweep.split_cpu(5)  # already set: left alone
+    cc.split_cpu(5)  # already set: left alone
     assert os.environ["XLA_FLAGS"].endswith("count=3")
     monkeypatch.delenv("XLA_FLAGS")
-    cli_sweep.split_cpu(1)
+    cc.split_cpu(1)
+    assert "XLA_FLAGS" not in os.environ
+    monkeypatch.setattr(_xla, "_backend_running", lambda: True)  # too late: XLA would ignore it
+    cc.split_cpu(4)
     assert "XLA_FLAGS" not in os.environ
 
 
