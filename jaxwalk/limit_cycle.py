@@ -2,7 +2,7 @@
 
 Generic over the map: any pure function ``step_map(x, params) -> x_next`` on a flat state vector.
 Newton's method uses the autodiff Jacobian ``dP/dx`` (``jax.jacfwd``); the fixed point is
-differentiable with respect to ``params`` by the implicit function theorem (``jax.lax.custom_root``):
+differentiable with respect to ``params`` by the implicit function theorem (a ``jax.custom_jvp``):
 ``dx*/dtheta = (I - dP/dx)^-1 dP/dtheta``, so no Newton iteration is differentiated.
 
 The Floquet (characteristic) multipliers of the periodic gait are the eigenvalues of ``dP/dx`` at the
@@ -67,6 +67,34 @@ def _jacfwd_and_value(f, x, has_aux: bool = False):
     return jax.jacfwd(both, has_aux=True)(x)
 
 
+def _implicit_root(residual, solve, params, x0):
+    """``(x, aux) = solve(params, x0)``, a root of ``residual(x, params)``, differentiable in params (IFT).
+
+    ``dx = -(dr/dx)^-1 (dr/dparams . dparams)`` at the root, with ``dr/dx`` from ``jax.jacfwd``; ``aux`` and
+    the guess carry no derivative. A ``jax.custom_jvp``: its rule is traced only when something
+    differentiates. (``jax.lax.custom_root`` traces the linearised residual and the tangent solve on
+    every call, differentiated or not: for the walker's step map that is a forward-mode trace of the
+    whole map, 24 of the 51 s that tracing the pin walker's periodic-gait program took, one core.)
+    Reverse mode works where the map's jvp can be transposed, as for ``custom_root``.
+    """
+
+    @jax.custom_jvp
+    def root(pp, z0):
+        return solve(pp, z0)
+
+    @root.defjvp
+    def root_jvp(primals, tangents):
+        pp, z0 = primals
+        dpp, _ = tangents
+        x, aux = root(pp, z0)
+        rhs = jax.jvp(lambda q: residual(x, q), (pp,), (dpp,))[1]
+        a = jax.jacfwd(lambda z: residual(z, pp))(x)
+        dx = -jnp.linalg.solve(a, rhs)
+        return (x, aux), (dx, jax.tree.map(jnp.zeros_like, aux))
+
+    return root(params, x0)
+
+
 def find_fixed_point(
     step_map,
     x0,
@@ -84,8 +112,8 @@ def find_fixed_point(
     finds the residual below ``tol`` has the Jacobian at the fixed point, which gives the Floquet
     multipliers at no extra cost, and still takes its Newton update (a free polish: the returned
     point's residual is then near the map's rounding level, 1e-13 for the walker, not just below
-    ``tol``). Those are outside the differentiated path (``custom_root``'s
-    auxiliary output): their derivatives are zero unless ``differentiable_multipliers`` recomputes
+    ``tol``). Those are outside the differentiated path (the root's auxiliary
+    output): their derivatives are zero unless ``differentiable_multipliers`` recomputes
     ``dP/dx`` at the root (its derivatives then need second derivatives of the map).
 
     Args:
@@ -103,15 +131,15 @@ def find_fixed_point(
         :class:`FixedPoint`. Never raises inside traced code: check ``converged``.
     """
 
-    def full(x):
-        out = step_map(x, params)
+    def full_map(x, pp):
+        out = step_map(x, pp)
         return out if has_aux else (out, None)
 
-    def residual(x):
-        return full(x)[0] - x
+    def full(x):
+        return full_map(x, params)
 
     def solve(f, x_init):
-        # Newton with an early exit (a while_loop: ``solve`` is never differentiated, custom_root
+        # Newton with an early exit (a while_loop: ``solve`` is never differentiated, _implicit_root
         # differentiates the root instead)
         n = x_init.shape[0]
 
@@ -134,11 +162,12 @@ def find_fixed_point(
         _, x, jac, _ = jax.lax.while_loop(cond, body, init)
         return x, jac + jnp.eye(n, dtype=x.dtype)  # d(P - x)/dx + I = dP/dx
 
-    def tangent_solve(g, y):
-        # g is linear: its matrix is built at zero so that a batch of tangents (jacfwd) shares it
-        return jnp.linalg.solve(jax.jacfwd(g)(jnp.zeros(y.shape, y.dtype)), y)
+    def residual(z, pp):
+        return full_map(z, pp)[0] - z
 
-    x, jac = jax.lax.custom_root(residual, jnp.asarray(x0), solve, tangent_solve, has_aux=True)
+    x, jac = _implicit_root(
+        residual, lambda pp, z0: solve(lambda z: residual(z, pp), z0), params, jnp.asarray(x0)
+    )
     if differentiable_multipliers:
         jac, (x_next, aux) = _jacfwd_and_value(full, x, has_aux=True)
     else:
