@@ -2,9 +2,10 @@
 
 Per knee, the default walker at -1 deg: the guess (:func:`jaxwalk.periodic.gait_guess`, untimed), then
 ``jax.jit(periodic_gait)`` traced (``.trace``), lowered (``.lower``), compiled (``.compile``, no persistent
-cache) and run once from the guess. Tracing is paid in every process (the persistent cache keeps only XLA's
-output), so it is reported apart. ``--against REV`` measures git revision REV the same way (a temporary
-``git worktree`` in a child process) and prints both side by side.
+cache) and run from the guess: the first call, then the median of three more ("warm"). Tracing is paid
+in every process (the persistent cache keeps only XLA's output), so it is reported apart. ``--against
+REV`` measures git revision REV the same way (a temporary ``git worktree`` in a child process) and
+prints both side by side.
 
     python benchmarks/periodic_compile.py                  # this tree, both knees (~4 min)
     python benchmarks/periodic_compile.py --against HEAD~1 # and the revision before (~8 min)
@@ -53,11 +54,17 @@ def measure(src: str | None, knees) -> dict:
         t3 = time.perf_counter()
         g = jax.block_until_ready(compiled(x0, p))
         t4 = time.perf_counter()
+        again = []
+        for _ in range(3):  # the same solve, compiled and warm
+            t5 = time.perf_counter()
+            jax.block_until_ready(compiled(x0, p))
+            again.append(time.perf_counter() - t5)
         out[knee] = dict(
             trace=t1 - t0,
             lower=t2 - t1,
             compile=t3 - t2,
             solve=t4 - t3,
+            warm=sorted(again)[1],
             residual=float(g.residual),
             rho=float(g.spectral_radius),
         )
@@ -93,7 +100,7 @@ def main(argv=None) -> int:
         return 0
     new = measure(None, knees)
     old = _child(args.against, knees) if args.against else None
-    cols = ("trace", "lower", "compile", "solve")
+    cols = ("trace", "lower", "compile", "solve", "warm")
     head = ["knee", "tree"] + [f"{c} [s]" for c in cols] + ["trace+lower+compile [s]", "residual", "rho"]
     print("| " + " | ".join(head) + " |\n|" + " --- |" * len(head))
     for knee in knees:

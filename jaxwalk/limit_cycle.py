@@ -118,7 +118,9 @@ def find_fixed_point(
 
     Args:
         step_map: pure function ``(x, params) -> x_next`` (jittable), or ``-> (x_next, aux)`` with
-            ``has_aux=True``.
+            ``has_aux=True``. Everything the fixed point is differentiated in must reach it through
+            ``params``: a differentiated value the map closes over raises JAX's
+            ``UnexpectedTracerError`` (the derivative is a ``jax.custom_jvp`` in ``params``).
         x0: initial guess (n,).
         params: any pytree the map depends on (differentiated through the implicit function theorem).
         iters: Newton budget (the loop stops once the residual is below ``tol``).

@@ -44,3 +44,16 @@ def test_fixed_point_gradient_by_implicit_function_theorem(solve):
     np.testing.assert_allclose(g, fd, rtol=GRAD_RTOL)
     gr = jax.grad(lambda gamma: find_fixed_point(sw.step_map, GUESS, gamma).x[0])(0.009)
     np.testing.assert_allclose(gr, fd[0], rtol=GRAD_RTOL)
+
+
+def test_a_closed_over_differentiated_value_is_an_error_not_a_wrong_derivative():
+    """The IFT derivative is a custom_jvp in ``params``: a map closing over a differentiated value must
+    fail loudly (a silently zero derivative in it would be wrong)."""
+
+    def outer(a):
+        return find_fixed_point(lambda x, p: jnp.cos(x) * a + p, jnp.array([0.5]), 0.1).x[0]
+
+    with pytest.raises(jax.errors.UnexpectedTracerError):
+        jax.grad(outer)(0.7)
+    with pytest.raises(jax.errors.UnexpectedTracerError):
+        jax.jvp(outer, (0.7,), (1.0,))
