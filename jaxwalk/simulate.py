@@ -150,6 +150,25 @@ def _predicted_newton(p: WalkerParams, config: WalkerConfig, st: State, h):
     return lu, (kq, kv)
 
 
+@jax.custom_jvp
+def _tangent_like(carry, like):
+    """``carry`` unchanged; under forward-mode differentiation, its leaves carry tangents (zeros where
+    they had none) whenever anything in ``like`` does.
+
+    A loop carry that enters a ``lax.scan`` with no tangent (a constant start: the time, the dissipated
+    energy, a running maximum) and gains one in the body makes JAX's JVP of the loop trace its body a
+    second time, and nested loops multiply that. Starting the carries differentiated keeps it to one
+    pass. Derivatives are unchanged (the tangents start at zero).
+    """
+    return carry
+
+
+@_tangent_like.defjvp
+def _tangent_like_jvp(primals, tangents):
+    # custom_jvp instantiates symbolic zeros: every leaf of the carry's tangent is an array here
+    return primals[0], tangents[0]
+
+
 def _predicted_lu(p: WalkerParams, config: WalkerConfig, st: State, h):
     """LU factors of :func:`_predicted_newton` alone."""
     return _predicted_newton(p, config, st, h)[0]
@@ -201,7 +220,7 @@ def _robust_advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu):
 
             return jax.lax.cond(i < n_sub, go, lambda c: c, c), None
 
-        init = (st, jnp.zeros(()), jnp.zeros(2))
+        init = _tangent_like((st, jnp.zeros(()), jnp.zeros(2)), (p, st, h))
         (s, e, f), _ = jax.lax.scan(sub, init, jnp.arange(config.substeps))
         return s.q, s.qd, s.a, s.dissipated, e, f
 
@@ -427,10 +446,11 @@ def simulate_steps(
             s, e1, f1 = _step_block(params, config, s)
             return (s, jnp.maximum(e, e1), jnp.maximum(f, f1)), None
 
-        (st, err, fmax), _ = jax.lax.scan(blk, (st, jnp.zeros(()), jnp.zeros(2)), None, length=n_blocks)
+        init = _tangent_like((st, jnp.zeros(()), jnp.zeros(2)), (params, st))
+        (st, err, fmax), _ = jax.lax.scan(blk, init, None, length=n_blocks)
         return st, _sample(params, config, st, err, fmax, save_every)
 
-    state0 = _with_stage_guess(params, config, state0)
+    state0 = _tangent_like(_with_stage_guess(params, config, state0), (params, state0))
     first = _sample(params, config, state0, jnp.zeros(()), jnp.zeros(2))
     final, traj = jax.lax.scan(out_step, state0, None, length=n_out)
     return _prepend(first, traj, final)
@@ -474,7 +494,7 @@ def simulate_state_steps(
         new = jax.lax.cond(run, go, lambda s: s, st)
         return (new, done | stop(st, new)), new
 
-    state0 = _with_stage_guess(params, config, state0)
+    state0 = _tangent_like(_with_stage_guess(params, config, state0), (params, state0))
     _, states = jax.lax.scan(one, (state0, jnp.zeros((), bool)), None, length=n_steps)
     return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b], axis=0), state0, states)
 
