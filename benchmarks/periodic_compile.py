@@ -99,6 +99,11 @@ def main(argv=None) -> int:
         print(json.dumps(measure(args.src, knees)))
         return 0
     new = measure(None, knees)
+    import platform
+
+    import jax
+
+    print(f"device: {jax.devices()[0].device_kind} ({platform.machine()}), jax {jax.__version__}")
     old = _child(args.against, knees) if args.against else None
     cols = ("trace", "lower", "compile", "solve", "warm")
     head = ["knee", "tree"] + [f"{c} [s]" for c in cols] + ["trace+lower+compile [s]", "residual", "rho"]
