@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import tempfile
@@ -32,20 +31,11 @@ TARGET_S = 60.0  # issue: both knees, 40 slopes, 100 steps each, after compilati
 
 def _compile_walks(config, n_steps, p, slopes, q0, qd0, devices) -> float:
     """Seconds to compile the walks' program for ``devices`` (AOT, into the persistent cache)."""
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
-
     from jaxwalk import continuation as c
 
-    devices = tuple(devices)[: len(slopes)]
-    order = c.device_order(len(slopes), len(devices))
-    n_out = int(math.ceil(n_steps * c.SECONDS_PER_STEP / c.WALK_OUT_DT))
-    f = c._walker(config, n_out, "map", devices if len(devices) > 1 else ())
-    s = jnp.deg2rad(jnp.asarray(slopes, jnp.float64))[order]
+    f, args, _ = c.walk_program(p, config, slopes, q0, qd0, n_steps, devices=devices)
     t0 = time.perf_counter()
-    f.lower(p, s, jnp.asarray(np.asarray(q0)[order]), jnp.asarray(np.asarray(qd0)[order])).compile()
-    jax.effects_barrier()
+    f.lower(*args).compile()
     return time.perf_counter() - t0
 
 

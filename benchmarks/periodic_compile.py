@@ -15,12 +15,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
+
+from _revision import run_at_revision  # benchmarks/_revision.py (this script's folder is on sys.path)
 
 REPO = Path(__file__).resolve().parent.parent
 KNEES = ("pin", "fourbar")
@@ -73,18 +72,8 @@ def measure(src: str | None, knees) -> dict:
 
 
 def _child(rev: str, knees) -> dict:
-    with tempfile.TemporaryDirectory(prefix="jw-periodic-compile-") as tmp:
-        wt = Path(tmp) / "tree"
-        subprocess.run(
-            ["git", "-C", str(REPO), "worktree", "add", "-q", "--detach", str(wt), rev], check=True
-        )
-        try:
-            cmd = [sys.executable, __file__, "--json", "--src", str(wt), "--knees", ",".join(knees)]
-            env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
-            done = subprocess.run(cmd, check=True, stdout=subprocess.PIPE, text=True, env=env)
-        finally:
-            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(wt)], check=False)
-    return json.loads(done.stdout)
+    """The measurements of git revision ``rev`` in a child process (a temporary worktree)."""
+    return run_at_revision(rev, __file__, ["--knees", ",".join(knees)])
 
 
 def main(argv=None) -> int:

@@ -27,11 +27,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
+
+from _revision import run_at_revision  # benchmarks/_revision.py (this script's folder is on sys.path)
 
 REPO = Path(__file__).resolve().parent.parent
 KNEES = ("pin", "fourbar")
@@ -164,18 +164,7 @@ def measure(args) -> dict:
 
 def _child(rev: str, args) -> dict:
     """The measurements of git revision ``rev`` in a child process (a temporary worktree)."""
-    with tempfile.TemporaryDirectory(prefix="jw-step-cost-") as tmp:
-        wt = Path(tmp) / "tree"
-        subprocess.run(
-            ["git", "-C", str(REPO), "worktree", "add", "-q", "--detach", str(wt), rev], check=True
-        )
-        try:
-            cmd = [sys.executable, __file__, "--json", "--src", str(wt), *_shared_flags(args)]
-            env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
-            done = subprocess.run(cmd, check=True, stdout=subprocess.PIPE, text=True, env=env)
-        finally:
-            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(wt)], check=False)
-    return json.loads(done.stdout)
+    return run_at_revision(rev, __file__, _shared_flags(args))
 
 
 def _shared_flags(args) -> list[str]:

@@ -323,13 +323,9 @@ def split_cpu(n: int | None) -> None:
     (a command called in-process, as the tests do: the flag would only leak into subprocesses) or when
     the user's XLA_FLAGS set a device count. Computations that are not split run on the first device.
     """
-    from jaxwalk._xla import _backend_running
+    from jaxwalk._xla import _backend_running, usable_cores
 
-    if n is None:
-        try:
-            n = len(os.sched_getaffinity(0))
-        except AttributeError:  # not on Linux
-            n = os.cpu_count() or 1
+    n = usable_cores() if n is None else n
     flags = os.environ.get("XLA_FLAGS", "")
     if n > 1 and "xla_force_host_platform_device_count" not in flags and not _backend_running():
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()

@@ -181,23 +181,28 @@ def section_states_to_q(xs, p: WalkerParams, config: WalkerConfig, slopes_deg):
     return np.stack(qs), np.stack(qds)
 
 
-def walk_batch(
+def walk_program(
     p: WalkerParams, config: WalkerConfig, slopes_deg, q0, qd0, n_steps: int, batched="map", devices=None
 ):
-    """The batched walks of :func:`walk_slopes` (arguments as there): a host-side (numpy) batched
-    :class:`~jaxwalk.simulate.Trajectory`, member ``i`` at index ``i`` whatever the device split."""
+    """The compiled walks of :func:`walk_batch` and their arguments: ``(f, args, first)`` such that
+    ``f(*args)`` is the padded, dealt batch and ``first[i]`` is member ``i``'s index in it."""
     slopes = jnp.deg2rad(jnp.asarray(slopes_deg, jnp.float64))
     n = int(slopes.shape[0])
     devices = tuple(jax.local_devices() if devices is None else devices)[:n]  # no device without a member
     order = device_order(n, len(devices))
     n_out = int(math.ceil(n_steps * SECONDS_PER_STEP / WALK_OUT_DT))
-    q0, qd0 = jnp.asarray(q0), jnp.asarray(qd0)
-    traj = _walker(config, n_out, batched, devices if len(devices) > 1 else ())(
-        p, slopes[order], q0[order], qd0[order]
-    )
-    first = np.zeros(n, int)  # where each member's walk sits in the padded, dealt batch
-    first[order[::-1]] = np.arange(len(order))[::-1]
-    return jax.tree.map(lambda a: np.asarray(a)[first], traj)
+    f = _walker(config, n_out, batched, devices if len(devices) > 1 else ())
+    args = (p, slopes[order], jnp.asarray(q0)[order], jnp.asarray(qd0)[order])
+    return f, args, np.unique(order, return_index=True)[1]
+
+
+def walk_batch(
+    p: WalkerParams, config: WalkerConfig, slopes_deg, q0, qd0, n_steps: int, batched="map", devices=None
+):
+    """The batched walks of :func:`walk_slopes` (arguments as there): a host-side (numpy) batched
+    :class:`~jaxwalk.simulate.Trajectory`, member ``i`` at index ``i`` whatever the device split."""
+    f, args, first = walk_program(p, config, slopes_deg, q0, qd0, n_steps, batched, devices)
+    return jax.tree.map(lambda a: np.asarray(a)[first], f(*args))
 
 
 def walk_slopes(

@@ -31,8 +31,7 @@ def pytest_xdist_auto_num_workers(config):
 
     One core gives 0 (no workers: the tests run in this process, without xdist's start-up).
     """
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
+    from jaxwalk._xla import usable_cores
+
+    cores = usable_cores()
     return 0 if cores < 2 else min(cores, MAX_WORKERS)
