@@ -153,12 +153,16 @@ def _predicted_newton(p: WalkerParams, config: WalkerConfig, st: State, h):
 @jax.custom_jvp
 def _tangent_like(carry, like):
     """``carry`` unchanged; under forward-mode differentiation, its leaves carry tangents (zeros where
-    they had none) whenever anything in ``like`` does.
+    they had none) whenever anything in ``like`` does, batched like ``like``'s under ``vmap``.
 
     A loop carry that enters a ``lax.scan`` with no tangent (a constant start: the time, the dissipated
     energy, a running maximum) and gains one in the body makes JAX's JVP of the loop trace its body a
     second time, and nested loops multiply that. Starting the carries differentiated keeps it to one
-    pass. Derivatives are unchanged (the tangents start at zero).
+    pass. ``jax.jacfwd`` is a ``vmap`` of the JVP, and a scan's batching rule has the same fixpoint: a
+    zero tangent is an unbatched constant, becomes batched in the body, and the body is batched
+    again (the pin step map's 10k-equation differentiated step body four times). So the tangents
+    start batched too: each is selected by a predicate computed from ``like``'s tangents. Derivatives
+    are unchanged (the tangents start at zero, whatever the predicate).
     """
     return carry
 
@@ -166,7 +170,19 @@ def _tangent_like(carry, like):
 @_tangent_like.defjvp
 def _tangent_like_jvp(primals, tangents):
     # custom_jvp instantiates symbolic zeros: every leaf of the carry's tangent is an array here
-    return primals[0], tangents[0]
+    dlike = [
+        d.ravel()[0]
+        for d in jax.tree.leaves(tangents[1])
+        if np.dtype(d.dtype) != jax.dtypes.float0 and d.size and jnp.issubdtype(d.dtype, jnp.inexact)
+    ]
+    if not dlike:
+        return primals[0], tangents[0]
+    anchor = sum(dlike)
+    # a select on a value that varies with the tangent (its batch axis): the same tangent, batched
+    same = anchor == anchor
+    return primals[0], jax.tree.map(
+        lambda d: jnp.where(same, d, d) if jnp.issubdtype(d.dtype, jnp.inexact) else d, tangents[0]
+    )
 
 
 def _predicted_lu(p: WalkerParams, config: WalkerConfig, st: State, h):
