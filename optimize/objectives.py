@@ -33,12 +33,12 @@ x*(p(z)) of :func:`jaxwalk.periodic.periodic_gait` (a fixed point of the touchdo
   than Table I; the spectral radius did not see it coming. Geometric feasibility needs no penalty:
   :mod:`optimize.params` maps every z into assembling linkages.
 
-**Gradients** (:func:`evaluate` with ``grad=True``): one forward-mode pass with 4 tangents, never a
-reverse pass through a rollout. With J at x* (recomputed there by
-:func:`jaxwalk.periodic.periodic_gait` with ``differentiable_multipliers=True``) and ``P_p = dP/dp dp/dz`` (4
-tangents through one step map), ``dx*/dz = (I - J)^-1 P_p`` (the IFT); the impact's tangent is one
-4-tangent jvp of the 50 ms rollout along (dx*, dp), the clearance's one 4-tangent jvp of the step
-from x* along (dx*, dp). The spectral radius' tangent is
+**Gradients** (:func:`evaluate` with ``grad=True``): forward-mode passes only, never a reverse pass
+through a rollout. One pass of the step from x* with 14 tangents (:func:`_map_tangents`: the 10 unit
+directions of x and the 4 design directions of p) gives J = dP/dx at x*, ``P_p = dP/dp dp/dz`` and
+the clearance's derivatives; ``dx*/dz = (I - J)^-1 P_p`` (the IFT); the clearance's tangent along
+(dx*, dp) is then a linear combination, and the impact's is one 4-tangent jvp of the 50 ms rollout
+along (dx*, dp). The spectral radius' tangent is
 ``d|lambda| = Re(conj(lambda) w^H dJ v) / |lambda|`` (v, w^H: right / left eigenvectors with w^H v = 1),
 where ``dJ v`` along a design direction is a second directional derivative of P. It is taken as a
 central difference of the first-order product ``J v`` (2 tangents, Re v and Im v) at the 8 points
@@ -66,6 +66,7 @@ import numpy as np
 
 from jaxwalk import continuation, periodic
 from jaxwalk import step_map as sm
+from jaxwalk.limit_cycle import floquet_multipliers
 from jaxwalk.params import WalkerConfig, WalkerParams
 from jaxwalk.periodic import PeriodicGait, periodic_gait
 from jaxwalk.simulate import make_state, prepare, simulate_steps
@@ -263,8 +264,7 @@ def _rho_tangents(gait: PeriodicGait, z, base, par: Parametrization, dx, config,
 
     First derivatives of the step map only: the exact second-order program (a jvp of the jvp) ran
     out of memory while compiling (> 14 GB). ``gait.jacobian`` is the Jacobian at x* itself
-    (``periodic_gait(differentiable_multipliers=True)`` recomputes it there), so rho is the spectral
-    radius at the returned gait.
+    (:func:`_map_tangents` computes it there), so rho is the spectral radius at the returned gait.
     """
 
     def map_fn(y, zz):
@@ -273,28 +273,54 @@ def _rho_tangents(gait: PeriodicGait, z, base, par: Parametrization, dx, config,
     return spectral_radius_tangents(map_fn, gait.x, z, gait.jacobian, dx, h)
 
 
+def _map_tangents(x, p: WalkerParams, dps, config: WalkerConfig):
+    """The step record at the fixed point and its tangents along every x direction and ``dps``.
+
+    One forward pass with ``n + N_DESIGN`` tangents, ``(e_i, 0)`` then ``(0, dp_j)``, of
+    :func:`jaxwalk.step_map.step_record`: the Jacobian J = dP/dx (its columns), ``P_p`` = dP/dp dp_j
+    and the clearance's derivatives, where three separate passes (J at the root, ``P_p``, the
+    clearance's jvp) put three differentiated copies of the step map in the program (the four-bar
+    value+gradient program: trace 110 -> 80 s, XLA compile 256 -> 192 s, one run each, 2-core CPU
+    quiet; the same values, gradients to 2e-7 of their size: rho's central differences). Returns
+    ``(record, J (n, n), P_p (N_DESIGN, n), dclear/dx (n,), dclear/dp_j (N_DESIGN,))``.
+    """
+    n = x.shape[0]
+
+    def rec(xx, pp):
+        r = sm.step_record(xx, pp, config)
+        return (r["x_next"], r["clearance"]), r
+
+    def tangents(a, b):
+        _, dout, r = jax.jvp(rec, (x, p), (a, b), has_aux=True)
+        return r, dout
+
+    dxs = jnp.concatenate([jnp.eye(n, dtype=x.dtype), jnp.zeros((N_DESIGN, n), x.dtype)])
+    dpx = jax.tree.map(lambda d: jnp.concatenate([jnp.zeros((n,) + d.shape[1:], d.dtype), d]), dps)
+    r, (d_next, d_clear) = jax.vmap(tangents, out_axes=(None, 0))(dxs, dpx)
+    return r, d_next[:n].T, d_next[n:], d_clear[:n], d_clear[n:]
+
+
 def _evaluate(
     z, x0, base, spec, par: Parametrization, config: WalkerConfig, grad: bool, rho_grad: bool = True
 ):
     p = par.params(z, base)
-    # the Jacobian (and the multipliers) recomputed at the returned fixed point: Newton's own last
-    # Jacobian sits at the iterate before its final update, up to ``tol`` away. Nothing differentiates
-    # through this call (the tangents below are built by hand), so this is a first-order program.
-    gait = periodic_gait(x0, p, config, differentiable_multipliers=True)
-    x = jax.lax.stop_gradient(gait.x)
-    rho = gait.spectral_radius
     if grad:
+        # Newton's gait, then J (at the returned fixed point: Newton's own last Jacobian sits at the
+        # iterate before its final update, up to ``tol`` away), P_p and the clearance's derivatives
+        # from one forward pass (:func:`_map_tangents`). Nothing differentiates through this call
+        # (the tangents are built by hand), so this is a first-order program.
+        gait = periodic_gait(x0, p, config)
+        x = jax.lax.stop_gradient(gait.x)
         dps = _tangents(z, base, par)
-        p_p = jax.vmap(lambda dp: jax.jvp(lambda pp: sm.step_map(x, pp, config)[0], (p,), (dp,))[1])(dps)
-        dx = jnp.linalg.solve(jnp.eye(x.shape[0]) - gait.jacobian, p_p.T).T  # (4, 10), the IFT
+        rec, jac, p_p, dclear_dx, dclear_dp = _map_tangents(x, p, dps, config)
+        gait = dataclasses.replace(gait, jacobian=jac, multipliers=floquet_multipliers(jac))
+        rho = gait.spectral_radius
+        dx = jnp.linalg.solve(jnp.eye(x.shape[0]) - jac, p_p.T).T  # (4, 10), the IFT
         (imp, imp_max), (d_imp, _) = jax.vmap(
             lambda dxi, dpi: jax.jvp(lambda xx, pp: impact_of_gait(xx, pp, config, spec), (x, p), (dxi, dpi)),
             out_axes=((None, None), 0),
         )(dx, dps)
-        clear, d_clear = jax.vmap(
-            lambda dxi, dpi: jax.jvp(lambda xx, pp: clearance_of_gait(xx, pp, config), (x, p), (dxi, dpi)),
-            out_axes=(None, 0),
-        )(dx, dps)
+        clear, d_clear = rec["clearance"], dclear_dp + dx @ dclear_dx
         d_rho = (
             _rho_tangents(gait, z, base, par, dx, config, spec.rho_step) if rho_grad else jnp.zeros(N_DESIGN)
         )
@@ -305,6 +331,10 @@ def _evaluate(
             )[1]
         )(d_imp, d_rho, d_clear)
     else:
+        # the Jacobian (and the multipliers) recomputed at the returned fixed point (see above)
+        gait = periodic_gait(x0, p, config, differentiable_multipliers=True)
+        x = jax.lax.stop_gradient(gait.x)
+        rho = gait.spectral_radius
         imp, imp_max = impact_of_gait(x, p, config, spec)
         clear = clearance_of_gait(x, p, config)
         d_imp = d_rho = d_clear = d_obj = jnp.full(N_DESIGN, jnp.nan)
