@@ -215,7 +215,12 @@ def swing_clearance(lp, before):
 
 
 def step_record(
-    x, p: WalkerParams, config: WalkerConfig, n_steps: int = N_STEPS, graded: bool = True
+    x,
+    p: WalkerParams,
+    config: WalkerConfig,
+    n_steps: int = N_STEPS,
+    graded: bool = True,
+    strike_samples: int = 0,
 ) -> dict:
     """One step on the touchdown section: ``x`` -> the next touchdown, legs relabelled.
 
@@ -227,6 +232,9 @@ def step_record(
             is not found).
         graded: static; steps of :func:`step_size` (default), or fixed steps of ``p.dt`` (the
             reference of ``benchmarks/step_map.py``; pass ``n_steps=FIXED_STEPS``).
+        strike_samples: static; also return the striking foot's (leg 1's) normal force at the
+            first ``strike_samples + 1`` integration states (``strike_t``, ``strike_force`` [s, N]):
+            the heel strike follows the section, at steps of ``p.dt`` (:func:`step_size`).
     Returns:
         dict: ``x_next`` (10,) = P(x); ``period`` [s]; ``dissipated`` [J] energy dissipated during the
         step; ``advance`` [m] hip displacement along the slope; ``found`` (a touchdown happened in the
@@ -297,7 +305,13 @@ def step_record(
     q1, v1, diss = dense(tau)
     st_t = traj.t[k]
     x_next = reduce(q1[_SWAP], v1[_SWAP])
+    extra = {}
+    if strike_samples:
+        head = jax.tree.map(lambda a: a[: strike_samples + 1], traj)
+        grf = jax.vmap(lambda qq, vv: acceleration(qq, vv, p, config)[1]["grf"])(head.q, head.qd)
+        extra = dict(strike_t=head.t, strike_force=grf[:, 0, 1])
     return dict(
+        **extra,
         x_next=jnp.where(found, x_next, jnp.nan),
         period=st_t + tau,
         dissipated=diss,

@@ -5,9 +5,14 @@ x*(p(z)) of :func:`jaxwalk.periodic.periodic_gait` (a fixed point of the touchdo
 
 - **impact** (a): the smooth peak of the striking foot's normal force over the first
   ``IMPACT_STEPS * dt`` (50 ms at dt = 1e-4) after the touchdown section, in body weights:
-  ``impact = T log(sum_k exp(F_n(t_k) / T)) / W`` with ``t_k = k dt`` (every fixed step of
-  :func:`jaxwalk.simulate.simulate_steps` from x*, the same dt as the step map), ``T = temperature * W``
-  (default 0.05 W ~ 3 N) and ``W`` the walker's weight. *Why this window*: the section is the instant
+  ``impact = T log(sum_k exp(F_n(t_k) / T)) / W`` over the step map's own integration states t_k in
+  that window (:func:`jaxwalk.step_map.step_record` with ``strike_samples``: steps of dt through the
+  heel strike, 2 ms and longer only after its 30 ms window), ``T = temperature * W``
+  (default 0.05 W ~ 3 N) and ``W`` the walker's weight. *Why the step map's states*: the force then
+  comes out of the same pass as the map's Jacobian and its parameter tangents (:func:`_map_tangents`);
+  a separate 50 ms rollout from x* put one more differentiated integrator in the program. Its fixed
+  dt steps and the map's agree through the spike (the map's steps differ from dt by < 1e-10 of it in
+  the first 5 ms). *Why this window*: the section is the instant
   the swing foot reaches the ground, so the heel-strike spike (~10 W for Table I, 5 ms long) and the
   rebound that follows (~1.5 W, ~35 ms later) both lie in it, and the spike is the largest force of
   the whole step (mid-stance carries ~1 W); the rest of the step adds 9x the simulation cost for
@@ -69,10 +74,9 @@ from jaxwalk import step_map as sm
 from jaxwalk.limit_cycle import floquet_multipliers
 from jaxwalk.params import WalkerConfig, WalkerParams
 from jaxwalk.periodic import PeriodicGait, periodic_gait
-from jaxwalk.simulate import make_state, prepare, simulate_steps
 from optimize.params import N_DESIGN, Parametrization
 
-IMPACT_STEPS = 500  # fixed steps after the touchdown section in the impact window (50 ms at dt = 1e-4)
+IMPACT_STEPS = 500  # the impact window after the touchdown section, in steps of p.dt (50 ms at dt = 1e-4)
 # [z units] central-difference step of J v in rho's gradient. Measured on Table I: the gradient at
 # 1e-4 and at 3e-5 agree to 1.6e-6 of |grad rho|, at 1e-5 they differ by 6e-6 (round-off: ~1e-11 / h)
 RHO_STEP = 1e-4
@@ -148,13 +152,11 @@ class Evaluation:
     dx_dz: jax.Array
 
 
-def stance_force(x, p: WalkerParams, config: WalkerConfig, n_steps: int = IMPACT_STEPS):
-    """Normal force [N] of the striking foot (leg 1) at every fixed step of the impact window (n + 1,)."""
-    config = sm.smooth_config(config)
-    p = prepare(p, config)
-    q, qd = sm.full_state(x, p, config.knee)
-    traj = simulate_steps(p, make_state(q, qd), config, n_steps, 1)
-    return traj.grf[:, 0, 1]
+def strike_force(x, p: WalkerParams, config: WalkerConfig):
+    """(t, normal force [N]) of the striking foot (leg 1) at the step map's first ``IMPACT_STEPS + 1``
+    integration states from x (:func:`jaxwalk.step_map.step_record`); ``t`` from the section [s]."""
+    rec = sm.step_record(x, p, config, strike_samples=IMPACT_STEPS)
+    return rec["strike_t"], rec["strike_force"]
 
 
 def soft_peak(force, temperature):
@@ -162,11 +164,18 @@ def soft_peak(force, temperature):
     return temperature * jax.nn.logsumexp(force / temperature)
 
 
+def impact_of_record(rec: dict, p: WalkerParams, spec: ObjectiveSpec):
+    """(smooth peak, sampled maximum) [body weights] of a step record's strike forces in the window
+    ``t <= IMPACT_STEPS * p.dt`` (the record of ``step_record(..., strike_samples=IMPACT_STEPS)``)."""
+    w = p.weight()
+    inside = rec["strike_t"] <= IMPACT_STEPS * p.dt * (1.0 + 1e-9)
+    f = jnp.where(inside, rec["strike_force"] / w, -jnp.inf)
+    return soft_peak(f, spec.temperature), jnp.max(f)
+
+
 def impact_of_gait(x, p: WalkerParams, config: WalkerConfig, spec: ObjectiveSpec):
     """(smooth peak, sampled maximum) of the striking foot's normal force [body weights] from x*."""
-    w = p.weight()
-    f = stance_force(x, p, config) / w
-    return soft_peak(f, spec.temperature), jnp.max(f)
+    return impact_of_record(sm.step_record(x, p, config, strike_samples=IMPACT_STEPS), p, spec)
 
 
 def clearance_of_gait(x, p: WalkerParams, config: WalkerConfig):
@@ -273,22 +282,23 @@ def _rho_tangents(gait: PeriodicGait, z, base, par: Parametrization, dx, config,
     return spectral_radius_tangents(map_fn, gait.x, z, gait.jacobian, dx, h)
 
 
-def _map_tangents(x, p: WalkerParams, dps, config: WalkerConfig):
+def _map_tangents(x, p: WalkerParams, dps, config: WalkerConfig, spec: ObjectiveSpec):
     """The step record at the fixed point and its tangents along every x direction and ``dps``.
 
     One forward pass with ``n + N_DESIGN`` tangents, ``(e_i, 0)`` then ``(0, dp_j)``, of
-    :func:`jaxwalk.step_map.step_record`: the Jacobian J = dP/dx (its columns), ``P_p`` = dP/dp dp_j
-    and the clearance's derivatives, where three separate passes (J at the root, ``P_p``, the
-    clearance's jvp) put three differentiated copies of the step map in the program (the four-bar
-    value+gradient program: trace 110 -> 80 s, XLA compile 256 -> 192 s, one run each, 2-core CPU
-    quiet; the same values, gradients to 2e-7 of their size: rho's central differences). Returns
-    ``(record, J (n, n), P_p (N_DESIGN, n), dclear/dx (n,), dclear/dp_j (N_DESIGN,))``.
+    :func:`jaxwalk.step_map.step_record`: the Jacobian J = dP/dx (its columns), ``P_p`` = dP/dp dp_j,
+    and the derivatives of the clearance and of the impact (:func:`impact_of_record`). Separate
+    passes (J at the root, ``P_p``, the clearance's jvp, a 50 ms rollout's jvp for the impact) put
+    four differentiated integrators in the program. Returns ``(record, J (n, n), P_p (N_DESIGN, n),
+    d/dx (n, 2), d/dp_j (N_DESIGN, 2))``, the last two for (clearance, impact); the record has
+    ``impact`` and ``impact_max``.
     """
     n = x.shape[0]
 
     def rec(xx, pp):
-        r = sm.step_record(xx, pp, config)
-        return (r["x_next"], r["clearance"]), r
+        r = sm.step_record(xx, pp, config, strike_samples=IMPACT_STEPS)
+        r["impact"], r["impact_max"] = impact_of_record(r, pp, spec)
+        return (r["x_next"], jnp.stack([r["clearance"], r["impact"]])), r
 
     def tangents(a, b):
         _, dout, r = jax.jvp(rec, (x, p), (a, b), has_aux=True)
@@ -312,15 +322,14 @@ def _evaluate(
         gait = periodic_gait(x0, p, config)
         x = jax.lax.stop_gradient(gait.x)
         dps = _tangents(z, base, par)
-        rec, jac, p_p, dclear_dx, dclear_dp = _map_tangents(x, p, dps, config)
+        rec, jac, p_p, d_dx, d_dp = _map_tangents(x, p, dps, config, spec)
         gait = dataclasses.replace(gait, jacobian=jac, multipliers=floquet_multipliers(jac))
         rho = gait.spectral_radius
         dx = jnp.linalg.solve(jnp.eye(x.shape[0]) - jac, p_p.T).T  # (4, 10), the IFT
-        (imp, imp_max), (d_imp, _) = jax.vmap(
-            lambda dxi, dpi: jax.jvp(lambda xx, pp: impact_of_gait(xx, pp, config, spec), (x, p), (dxi, dpi)),
-            out_axes=((None, None), 0),
-        )(dx, dps)
-        clear, d_clear = rec["clearance"], dclear_dp + dx @ dclear_dx
+        # (clearance, impact) along (dx*_j, dp_j): linear in the tangents
+        d_ci = d_dp + dx @ d_dx  # (4, 2)
+        clear, imp, imp_max = rec["clearance"], rec["impact"], rec["impact_max"]
+        d_clear, d_imp = d_ci[:, 0], d_ci[:, 1]
         d_rho = (
             _rho_tangents(gait, z, base, par, dx, config, spec.rho_step) if rho_grad else jnp.zeros(N_DESIGN)
         )
@@ -335,8 +344,8 @@ def _evaluate(
         gait = periodic_gait(x0, p, config, differentiable_multipliers=True)
         x = jax.lax.stop_gradient(gait.x)
         rho = gait.spectral_radius
-        imp, imp_max = impact_of_gait(x, p, config, spec)
-        clear = clearance_of_gait(x, p, config)
+        rec = sm.step_record(x, p, config, strike_samples=IMPACT_STEPS)
+        (imp, imp_max), clear = impact_of_record(rec, p, spec), rec["clearance"]
         d_imp = d_rho = d_clear = d_obj = jnp.full(N_DESIGN, jnp.nan)
         dx = jnp.full((N_DESIGN, x.shape[0]), jnp.nan)
     obj, penalty = combine(imp, rho, clear, spec)
