@@ -161,7 +161,7 @@ def _tangent_like(carry, like):
     pass. ``jax.jacfwd`` is a ``vmap`` of the JVP, and a scan's batching rule has the same fixpoint: a
     zero tangent is an unbatched constant, becomes batched in the body, and the body is batched
     again (the pin step map's 10k-equation differentiated step body four times). So the tangents
-    start batched too: each is selected by a predicate computed from ``like``'s tangents. Derivatives
+    start batched too: each is selected against a value computed from ``like``'s tangents. Derivatives
     are unchanged (the tangents start at zero, whatever the predicate).
     """
     return carry
@@ -178,11 +178,16 @@ def _tangent_like_jvp(primals, tangents):
     if not dlike:
         return primals[0], tangents[0]
     anchor = sum(dlike)
-    # a select on a value that varies with the tangent (its batch axis): the same tangent, batched
-    same = anchor == anchor
-    return primals[0], jax.tree.map(
-        lambda d: jnp.where(same, d, d) if jnp.issubdtype(d.dtype, jnp.inexact) else d, tangents[0]
-    )
+
+    def batched(d):
+        # select d itself over a value that varies with the tangents (their batch axis): linear in
+        # the tangents (so reverse mode transposes it) and exact whatever ``anchor`` holds
+        if not jnp.issubdtype(d.dtype, jnp.inexact):
+            return d
+        other = jnp.broadcast_to(anchor, d.shape).astype(d.dtype)
+        return jax.lax.select_n(jnp.zeros(d.shape, bool), d, other)
+
+    return primals[0], jax.tree.map(batched, tangents[0])
 
 
 def _predicted_lu(p: WalkerParams, config: WalkerConfig, st: State, h):

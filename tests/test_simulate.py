@@ -64,6 +64,25 @@ def test_gradient_of_rollout_matches_finite_differences_across_phi_zero():
         assert abs(float(grad[i]) - float(fd)) <= GRAD_RTOL * abs(float(fd)) + 1e-10, (names[i], grad[i], fd)
 
 
+@pytest.mark.slow  # reverse mode through the Radau step and its fallbacks: ~45 s of compilation
+def test_reverse_mode_equals_forward_mode_through_the_rollout():
+    """jax.grad (reverse) and jax.jacfwd (forward) of a short pin rollout agree: the zero tangents that
+    ``simulate._tangent_like`` gives the loop carries must stay linear (transposable) and exact."""
+    p = default_params()
+    cfg = WalkerConfig(knee="pin")
+    s0 = initial_state(p, "pin")
+    names = ["slope", "k_knee", "k_ground"]
+    x0 = jnp.array([float(getattr(p, n)) for n in names])
+
+    def hip(x):
+        tr = simulate_steps(p.replace(**dict(zip(names, x, strict=True))), s0, cfg, 3, 2)
+        return tr.q[-1, 0] + tr.dissipated[-1]
+
+    rev, fwd = jax.jit(jax.grad(hip))(x0), jax.jit(jax.jacfwd(hip))(x0)
+    assert np.all(np.isfinite(np.asarray(rev)))
+    np.testing.assert_allclose(rev, fwd, rtol=1e-10, atol=1e-14)
+
+
 ADAPTIVE_X_TOL = 1e-4  # [m] hip after 1.6 s, adaptive (rtol 1e-6) vs fixed dt = 1e-4 (both ~1e-6 accurate)
 
 
