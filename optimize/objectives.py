@@ -310,20 +310,73 @@ def _map_tangents(x, p: WalkerParams, dps, config: WalkerConfig, spec: Objective
     return r, d_next[:n].T, d_next[n:], d_clear[:n], d_clear[n:]
 
 
+def _newton_with_tangents(x0, p: WalkerParams, dps, config: WalkerConfig, spec: ObjectiveSpec):
+    """The periodic gait by Newton on the step map, each iteration one :func:`_map_tangents` pass.
+
+    Newton needs J at every iterate; the gradient needs J, ``P_p`` and the impact's and clearance's
+    derivatives at the fixed point. With 4 more tangents per iteration (14 instead of 10) the
+    iteration that finds the residual below ``periodic.TOL`` has them all, at that iterate (within
+    ``TOL`` of the fixed point, like :func:`jaxwalk.limit_cycle.find_fixed_point`'s multipliers),
+    where a separate pass at the root put two more copies of the step in the program (the 14-tangent
+    pass and the map's value at the root: 51 s and 12 s of its 141 s cold compile, measured apart;
+    2-core CPU). The update is still taken on that iteration (the returned ``x`` is polished to the
+    map's rounding, as in ``find_fixed_point``); its ``residual`` is the converged iterate's
+    (<= ``TOL``). Returns ``(PeriodicGait, record, (J, P_p, d/dx, d/dp))``, the record and tangents
+    of the converged iteration (NaN where Newton failed).
+    """
+    n = x0.shape[0]
+
+    def body(carry):
+        i, x, _, _, _, _ = carry
+        rec, jac, p_p, d_dx, d_dp = _map_tangents(x, p, dps, config, spec)
+        r = rec["x_next"] - x
+        dx = jnp.linalg.solve(jac - jnp.eye(n, dtype=x.dtype), r)
+        finite = jnp.all(jnp.isfinite(dx))
+        res = jnp.max(jnp.abs(r))
+        stop = ~(res > periodic.TOL) | ~finite
+        return i + 1, jnp.where(finite, x - dx, x), rec, (jac, p_p, d_dx, d_dp), res, stop
+
+    def cond(carry):
+        return (carry[0] < periodic.ITERS) & ~carry[-1]
+
+    shapes = jax.eval_shape(lambda xx: _map_tangents(xx, p, dps, config, spec), x0)
+    nan = jax.tree.map(
+        lambda s: (
+            jnp.full(s.shape, jnp.nan, s.dtype)
+            if jnp.issubdtype(s.dtype, jnp.inexact)
+            else jnp.zeros(s.shape, s.dtype)
+        ),
+        shapes,
+    )
+    init = (0, x0, nan[0], tuple(nan[1:]), jnp.asarray(jnp.nan, x0.dtype), jnp.asarray(False))
+    _, x, rec, tangents, residual, _ = jax.lax.while_loop(cond, body, init)
+    x, rec, tangents, residual = jax.lax.stop_gradient((x, rec, tangents, residual))
+    jac = tangents[0]
+    gait = PeriodicGait(
+        x=x,
+        residual=residual,
+        converged=(residual <= periodic.TOL) & rec["found"],
+        multipliers=floquet_multipliers(jac),
+        period=rec["period"],
+        dissipated=rec["dissipated"],
+        advance=rec["advance"],
+        cot=rec["dissipated"] / (p.weight() * rec["advance"]),
+        jacobian=jac,
+    )
+    return gait, rec, tangents
+
+
 def _evaluate(
     z, x0, base, spec, par: Parametrization, config: WalkerConfig, grad: bool, rho_grad: bool = True
 ):
     p = par.params(z, base)
     if grad:
-        # Newton's gait, then J (at the returned fixed point: Newton's own last Jacobian sits at the
-        # iterate before its final update, up to ``tol`` away), P_p and the clearance's derivatives
-        # from one forward pass (:func:`_map_tangents`). Nothing differentiates through this call
-        # (the tangents are built by hand), so this is a first-order program.
-        gait = periodic_gait(x0, p, config)
-        x = jax.lax.stop_gradient(gait.x)
+        # Newton whose every iteration is the 14-tangent pass (:func:`_newton_with_tangents`): J,
+        # P_p and the impact's and clearance's derivatives come from the converged iteration. Nothing
+        # differentiates through this call (the tangents are built by hand): a first-order program.
         dps = _tangents(z, base, par)
-        rec, jac, p_p, d_dx, d_dp = _map_tangents(x, p, dps, config, spec)
-        gait = dataclasses.replace(gait, jacobian=jac, multipliers=floquet_multipliers(jac))
+        gait, rec, (jac, p_p, d_dx, d_dp) = _newton_with_tangents(x0, p, dps, config, spec)
+        x = gait.x
         rho = gait.spectral_radius
         dx = jnp.linalg.solve(jnp.eye(x.shape[0]) - jac, p_p.T).T  # (4, 10), the IFT
         # (clearance, impact) along (dx*_j, dp_j): linear in the tangents
