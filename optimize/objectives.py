@@ -39,11 +39,11 @@ x*(p(z)) of :func:`jaxwalk.periodic.periodic_gait` (a fixed point of the touchdo
   :mod:`optimize.params` maps every z into assembling linkages.
 
 **Gradients** (:func:`evaluate` with ``grad=True``): forward-mode passes only, never a reverse pass
-through a rollout. One pass of the step from x* with 14 tangents (:func:`_map_tangents`: the 10 unit
-directions of x and the 4 design directions of p) gives J = dP/dx at x*, ``P_p = dP/dp dp/dz`` and
-the clearance's derivatives; ``dx*/dz = (I - J)^-1 P_p`` (the IFT); the clearance's tangent along
-(dx*, dp) is then a linear combination, and the impact's is one 4-tangent jvp of the 50 ms rollout
-along (dx*, dp). The spectral radius' tangent is
+through a rollout. Every Newton iteration is one pass of the step with 14 tangents
+(:func:`_newton_with_tangents`, :func:`_map_tangents`: the 10 unit directions of x and the 4 design
+directions of p), so the converged iteration gives J = dP/dx at x*, ``P_p = dP/dp dp/dz`` and the
+impact's and clearance's derivatives; ``dx*/dz = (I - J)^-1 P_p`` (the IFT); the impact's and
+clearance's tangents along (dx*, dp) are then linear combinations. The spectral radius' tangent is
 ``d|lambda| = Re(conj(lambda) w^H dJ v) / |lambda|`` (v, w^H: right / left eigenvectors with w^H v = 1),
 where ``dJ v`` along a design direction is a second directional derivative of P. It is taken as a
 central difference of the first-order product ``J v`` (2 tangents, Re v and Im v) at the 8 points
@@ -273,7 +273,8 @@ def _rho_tangents(gait: PeriodicGait, z, base, par: Parametrization, dx, config,
 
     First derivatives of the step map only: the exact second-order program (a jvp of the jvp) ran
     out of memory while compiling (> 14 GB). ``gait.jacobian`` is the Jacobian at x* itself
-    (:func:`_map_tangents` computes it there), so rho is the spectral radius at the returned gait.
+    (:func:`_newton_with_tangents`: at Newton's converged iterate, within ``periodic.TOL`` of it), so
+    rho is the spectral radius at the returned gait.
     """
 
     def map_fn(y, zz):
@@ -287,11 +288,11 @@ def _map_tangents(x, p: WalkerParams, dps, config: WalkerConfig, spec: Objective
 
     One forward pass with ``n + N_DESIGN`` tangents, ``(e_i, 0)`` then ``(0, dp_j)``, of
     :func:`jaxwalk.step_map.step_record`: the Jacobian J = dP/dx (its columns), ``P_p`` = dP/dp dp_j,
-    and the derivatives of the clearance and of the impact (:func:`impact_of_record`). Separate
-    passes (J at the root, ``P_p``, the clearance's jvp, a 50 ms rollout's jvp for the impact) put
-    four differentiated integrators in the program. Returns ``(record, J (n, n), P_p (N_DESIGN, n),
-    d/dx (n, 2), d/dp_j (N_DESIGN, 2))``, the last two for (clearance, impact); the record has
-    ``impact`` and ``impact_max``.
+    and the derivatives of the clearance and of the impact (:func:`impact_of_record`): one
+    differentiated integrator where separate passes (J at the root, ``P_p``, the clearance's jvp, a
+    50 ms rollout's jvp for the impact) put four in the program. Returns ``(record, J (n, n),
+    P_p (N_DESIGN, n), d/dx (n, 2), d/dp_j (N_DESIGN, 2))``, the last two for (clearance, impact);
+    the record has ``impact`` and ``impact_max``.
     """
     n = x.shape[0]
 
