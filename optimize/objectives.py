@@ -323,9 +323,11 @@ def _newton_with_tangents(x0, p: WalkerParams, dps, config: WalkerConfig, spec: 
     2-core CPU). The update is still taken on that iteration (the returned ``x`` is polished to the
     map's rounding, as in ``find_fixed_point``); its ``residual`` is the converged iterate's
     (<= ``TOL``). Returns ``(PeriodicGait, record, (J, P_p, d/dx, d/dp))``, the record and tangents
-    of the converged iteration (NaN where Newton failed).
+    of the converged iteration (NaN where Newton failed): the record keeps x_next, period,
+    dissipated, advance, found, clearance, impact and impact_max.
     """
     n = x0.shape[0]
+    keys = ("x_next", "period", "dissipated", "advance", "found", "clearance", "impact", "impact_max")
 
     def body(carry):
         i, x, _, _, _, _ = carry
@@ -335,21 +337,17 @@ def _newton_with_tangents(x0, p: WalkerParams, dps, config: WalkerConfig, spec: 
         finite = jnp.all(jnp.isfinite(dx))
         res = jnp.max(jnp.abs(r))
         stop = ~(res > periodic.TOL) | ~finite
-        return i + 1, jnp.where(finite, x - dx, x), rec, (jac, p_p, d_dx, d_dp), res, stop
+        kept = {k: rec[k] for k in keys}
+        return i + 1, jnp.where(finite, x - dx, x), kept, (jac, p_p, d_dx, d_dp), res, stop
 
     def cond(carry):
         return (carry[0] < periodic.ITERS) & ~carry[-1]
 
-    shapes = jax.eval_shape(lambda xx: _map_tangents(xx, p, dps, config, spec), x0)
-    nan = jax.tree.map(
-        lambda s: (
-            jnp.full(s.shape, jnp.nan, s.dtype)
-            if jnp.issubdtype(s.dtype, jnp.inexact)
-            else jnp.zeros(s.shape, s.dtype)
-        ),
-        shapes,
-    )
-    init = (0, x0, nan[0], tuple(nan[1:]), jnp.asarray(jnp.nan, x0.dtype), jnp.asarray(False))
+    # the carry's start, written out (``jax.eval_shape`` of the pass would trace it once more)
+    nan = functools.partial(jnp.full, fill_value=jnp.nan, dtype=x0.dtype)
+    rec0 = {k: nan(()) for k in keys} | {"x_next": nan((n,)), "found": jnp.asarray(False)}
+    tan0 = (nan((n, n)), nan((N_DESIGN, n)), nan((n, 2)), nan((N_DESIGN, 2)))
+    init = (0, x0, rec0, tan0, nan(()), jnp.asarray(False))
     _, x, rec, tangents, residual, _ = jax.lax.while_loop(cond, body, init)
     x, rec, tangents, residual = jax.lax.stop_gradient((x, rec, tangents, residual))
     jac = tangents[0]
@@ -394,7 +392,8 @@ def _evaluate(
             )[1]
         )(d_imp, d_rho, d_clear)
     else:
-        # the Jacobian (and the multipliers) recomputed at the returned fixed point (see above)
+        # the Jacobian (and the multipliers) recomputed at the returned fixed point: Newton's own
+        # last Jacobian sits at the iterate before its final update, up to ``tol`` away
         gait = periodic_gait(x0, p, config, differentiable_multipliers=True)
         x = jax.lax.stop_gradient(gait.x)
         rho = gait.spectral_radius
