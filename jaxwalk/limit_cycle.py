@@ -67,6 +67,38 @@ def _jacfwd_and_value(f, x, has_aux: bool = False):
     return jax.jacfwd(both, has_aux=True)(x)
 
 
+def newton(linearize, x0, extras0, *, iters: int, tol: float):
+    """Newton's method for ``r(x) = 0`` with an early exit (a ``while_loop``: not differentiable).
+
+    Args:
+        linearize: ``x -> (dr/dx (n, n), r (n,), extras)``, one evaluation per iteration; ``extras``
+            is anything else that evaluation computes (e.g. the Jacobian or tangents at the root).
+        x0: initial guess (n,); extras0: a pytree like ``extras`` (returned if no iteration runs).
+        iters: budget; tol: the loop stops once ``max |r| <= tol`` (or on a non-finite update).
+    Returns:
+        ``(x, extras, max |r|)``: ``extras`` and the residual norm of the last evaluated iterate; the
+        update is taken on the converged iteration too (it is already paid for), so ``x`` is accurate
+        to the map's rounding, not just to ``tol``.
+    """
+
+    def cond(carry):
+        i, _, _, _, stop = carry
+        return (i < iters) & ~stop
+
+    def body(carry):
+        i, x, _, _, _ = carry
+        jac, r, extras = linearize(x)
+        rnorm = jnp.max(jnp.abs(r))
+        dx = jnp.linalg.solve(jac, r)
+        finite = jnp.all(jnp.isfinite(dx))
+        stop = ~(rnorm > tol) | ~finite  # converged, or a NaN residual/update
+        return i + 1, jnp.where(finite, x - dx, x), extras, rnorm, stop
+
+    init = (0, x0, extras0, jnp.asarray(jnp.nan, x0.dtype), jnp.asarray(False))
+    _, x, extras, rnorm, _ = jax.lax.while_loop(cond, body, init)
+    return x, extras, rnorm
+
+
 def _implicit_root(residual, solve, params, x0):
     """``(x, aux) = solve(params, x0)``, a root of ``residual(x, params)``, differentiable in params (IFT).
 
@@ -141,27 +173,14 @@ def find_fixed_point(
         return full_map(x, params)
 
     def solve(f, x_init):
-        # Newton with an early exit (a while_loop: ``solve`` is never differentiated, _implicit_root
-        # differentiates the root instead)
+        # (``solve`` is never differentiated: _implicit_root differentiates the root instead)
         n = x_init.shape[0]
 
-        def cond(carry):
-            i, _, _, stop = carry
-            return (i < iters) & ~stop
-
-        def body(carry):
-            i, x, _, _ = carry
+        def linearize(x):
             jac, r = _jacfwd_and_value(f, x)
-            rnorm = jnp.max(jnp.abs(r))
-            dx = jnp.linalg.solve(jac, r)
-            finite = jnp.all(jnp.isfinite(dx))
-            stop = ~(rnorm > tol) | ~finite  # converged, or a NaN residual/update
-            # the update is taken on the converged iteration too (it is already paid for): the
-            # returned fixed point is then accurate to the map's rounding, not just to ``tol``
-            return i + 1, jnp.where(finite, x - dx, x), jac, stop
+            return jac, r, jac
 
-        init = (0, x_init, jnp.full((n, n), jnp.nan, x_init.dtype), jnp.asarray(False))
-        _, x, jac, _ = jax.lax.while_loop(cond, body, init)
+        x, jac, _ = newton(linearize, x_init, jnp.full((n, n), jnp.nan, x_init.dtype), iters=iters, tol=tol)
         return x, jac + jnp.eye(n, dtype=x.dtype)  # d(P - x)/dx + I = dP/dx
 
     def residual(z, pp):

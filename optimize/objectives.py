@@ -71,7 +71,7 @@ import numpy as np
 
 from jaxwalk import continuation, periodic
 from jaxwalk import step_map as sm
-from jaxwalk.limit_cycle import floquet_multipliers
+from jaxwalk.limit_cycle import floquet_multipliers, newton
 from jaxwalk.params import WalkerConfig, WalkerParams
 from jaxwalk.periodic import PeriodicGait, periodic_gait
 from optimize.params import N_DESIGN, Parametrization
@@ -152,13 +152,6 @@ class Evaluation:
     dx_dz: jax.Array
 
 
-def strike_force(x, p: WalkerParams, config: WalkerConfig):
-    """(t, normal force [N]) of the striking foot (leg 1) at the step map's first ``IMPACT_STEPS + 1``
-    integration states from x (:func:`jaxwalk.step_map.step_record`); ``t`` from the section [s]."""
-    rec = sm.step_record(x, p, config, strike_samples=IMPACT_STEPS)
-    return rec["strike_t"], rec["strike_force"]
-
-
 def soft_peak(force, temperature):
     """``temperature * log(sum exp(force / temperature))``: a smooth maximum [units of force]."""
     return temperature * jax.nn.logsumexp(force / temperature)
@@ -176,11 +169,6 @@ def impact_of_record(rec: dict, p: WalkerParams, spec: ObjectiveSpec):
 def impact_of_gait(x, p: WalkerParams, config: WalkerConfig, spec: ObjectiveSpec):
     """(smooth peak, sampled maximum) of the striking foot's normal force [body weights] from x*."""
     return impact_of_record(sm.step_record(x, p, config, strike_samples=IMPACT_STEPS), p, spec)
-
-
-def clearance_of_gait(x, p: WalkerParams, config: WalkerConfig):
-    """Swing-foot clearance [m] on the step from x (:func:`jaxwalk.step_map.swing_clearance`)."""
-    return sm.step_record(x, p, config)["clearance"]
 
 
 def combine(impact, rho, clearance, spec: ObjectiveSpec):
@@ -219,8 +207,9 @@ def combined_objective(z, x0, base: WalkerParams, par: Parametrization, config: 
     spec = ObjectiveSpec.make() if spec is None else spec
     p = par.params(z, base)
     gait = periodic_gait(x0, p, config, differentiable_multipliers=True)
-    imp = impact_of_gait(gait.x, p, config, spec)[0]
-    return combine(imp, gait.spectral_radius, clearance_of_gait(gait.x, p, config), spec)[0]
+    rec = sm.step_record(gait.x, p, config, strike_samples=IMPACT_STEPS)  # one step for both terms
+    imp = impact_of_record(rec, p, spec)[0]
+    return combine(imp, gait.spectral_radius, rec["clearance"], spec)[0]
 
 
 # --- value and gradient in one pass ------------------------------------------------------------
@@ -329,26 +318,16 @@ def _newton_with_tangents(x0, p: WalkerParams, dps, config: WalkerConfig, spec: 
     n = x0.shape[0]
     keys = ("x_next", "period", "dissipated", "advance", "found", "clearance", "impact", "impact_max")
 
-    def body(carry):
-        i, x, _, _, _, _ = carry
+    def linearize(x):
         rec, jac, p_p, d_dx, d_dp = _map_tangents(x, p, dps, config, spec)
-        r = rec["x_next"] - x
-        dx = jnp.linalg.solve(jac - jnp.eye(n, dtype=x.dtype), r)
-        finite = jnp.all(jnp.isfinite(dx))
-        res = jnp.max(jnp.abs(r))
-        stop = ~(res > periodic.TOL) | ~finite
         kept = {k: rec[k] for k in keys}
-        return i + 1, jnp.where(finite, x - dx, x), kept, (jac, p_p, d_dx, d_dp), res, stop
+        return jac - jnp.eye(n, dtype=x.dtype), rec["x_next"] - x, (kept, (jac, p_p, d_dx, d_dp))
 
-    def cond(carry):
-        return (carry[0] < periodic.ITERS) & ~carry[-1]
-
-    # the carry's start, written out (``jax.eval_shape`` of the pass would trace it once more)
+    # the extras' start, written out (``jax.eval_shape`` of the pass would trace it once more)
     nan = functools.partial(jnp.full, fill_value=jnp.nan, dtype=x0.dtype)
     rec0 = {k: nan(()) for k in keys} | {"x_next": nan((n,)), "found": jnp.asarray(False)}
     tan0 = (nan((n, n)), nan((N_DESIGN, n)), nan((n, 2)), nan((N_DESIGN, 2)))
-    init = (0, x0, rec0, tan0, nan(()), jnp.asarray(False))
-    _, x, rec, tangents, residual, _ = jax.lax.while_loop(cond, body, init)
+    x, (rec, tangents), residual = newton(linearize, x0, (rec0, tan0), iters=periodic.ITERS, tol=periodic.TOL)
     x, rec, tangents, residual = jax.lax.stop_gradient((x, rec, tangents, residual))
     jac = tangents[0]
     gait = PeriodicGait(
