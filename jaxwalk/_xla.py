@@ -1,4 +1,4 @@
-"""XLA:CPU settings that jaxwalk needs, applied through ``XLA_FLAGS`` before JAX starts its backend.
+"""XLA:CPU settings that jaxwalk needs, set in ``XLA_FLAGS`` and ``PJRT_NPROC`` before JAX starts its backend.
 
 **Fusion emitters off** (``--xla_cpu_use_fusion_emitters=false``). With them on (jax 0.10.2's
 default), XLA:CPU compiles every fusion into its own LLVM module and object file, and its ORC JIT
@@ -14,7 +14,20 @@ off, fusions are emitted into the program's main module, which XLA splits into a
 the pin walker's step-map Jacobian: 580 instead of 1534 linked objects (all programs of the run),
 compile 69 s instead of 88 s, run time 2.51 s vs 2.45 s, the same Jacobian to the last digit shown.
 
-Left alone when ``XLA_FLAGS`` already names the flag, or when ``JAXWALK_KEEP_XLA_FLAGS`` is set.
+**One thread per device** (``PJRT_NPROC=1``). XLA:CPU runs a program's independent operations
+concurrently on an intra-op thread pool as wide as the machine. The walker's operations are tiny (a
+6 x 6 mass matrix, 12 x 12 Newton matrices), so handing them between threads costs more than it
+saves: a single 75 s adaptive walk (the default walker at -1 deg) kept both cores of the 2-core
+machine busy and ran *slower*, 4.4 s (pin) and 7.7-7.9 s (four-bar) against 3.4 s and 4.3-5.9 s
+with one thread, at a third to a half of the CPU time, the same steps and states
+(benchmarks/README.md, "Threads"). Batched (``vmap``) programs ran on one thread either way, and a
+batch sharded over host devices still runs one device per core (each device has its own thread):
+16 walkers over 2 devices took 5.1 s with the pool and 5.3 s without. Compiles are unchanged (the
+pin periodic-gait solver: 33.7 and 34.6 s). Results agree to rounding (the pool's summation order
+differs).
+
+Each is left alone when the user set it (``XLA_FLAGS`` names the flag, ``PJRT_NPROC`` is set), and
+both when ``JAXWALK_KEEP_XLA_FLAGS`` is set.
 XLA reads ``XLA_FLAGS`` once, when its backend starts: importing jaxwalk after JAX has run a
 computation is too late (a warning says so).
 """
@@ -26,14 +39,20 @@ import sys
 import warnings
 
 FLAG = "--xla_cpu_use_fusion_emitters=false"
+#: XLA:CPU's threads per device (its intra-op pool), read from ``PJRT_NPROC`` when the backend starts
+THREADS = "1"
 
 
 def configure(environ=None) -> bool:
-    """Add :data:`FLAG` to ``XLA_FLAGS`` unless the user set it; returns whether it was added."""
+    """Add :data:`FLAG` to ``XLA_FLAGS`` and set ``PJRT_NPROC`` (:data:`THREADS`), each unless the user
+    set it; returns whether the flag was added."""
     live = environ is None
     environ = os.environ if live else environ
+    if environ.get("JAXWALK_KEEP_XLA_FLAGS"):
+        return False
+    environ.setdefault("PJRT_NPROC", THREADS)
     flags = environ.get("XLA_FLAGS", "")
-    if environ.get("JAXWALK_KEEP_XLA_FLAGS") or "xla_cpu_use_fusion_emitters" in flags:
+    if "xla_cpu_use_fusion_emitters" in flags:
         return False
     environ["XLA_FLAGS"] = f"{flags} {FLAG}".strip()
     if live and _backend_running():

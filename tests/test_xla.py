@@ -1,4 +1,4 @@
-"""jaxwalk._xla: the XLA_FLAGS workaround is added once, never over a user's choice."""
+"""jaxwalk._xla: the XLA_FLAGS workaround and the thread count are set once, never over a user's choice."""
 
 import os
 
@@ -17,9 +17,19 @@ def test_user_choice_and_opt_out_are_respected():
     env = {"XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"}
     assert not _xla.configure(env) and env["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true"
     env = {"JAXWALK_KEEP_XLA_FLAGS": "1"}
-    assert not _xla.configure(env) and "XLA_FLAGS" not in env
+    assert not _xla.configure(env) and "XLA_FLAGS" not in env and "PJRT_NPROC" not in env
+
+
+def test_one_thread_per_device_unless_the_user_chose():
+    env = {}
+    _xla.configure(env)
+    assert env["PJRT_NPROC"] == _xla.THREADS == "1"
+    env = {"PJRT_NPROC": "4", "XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"}
+    _xla.configure(env)
+    assert env["PJRT_NPROC"] == "4"
 
 
 def test_this_process_runs_with_the_flag():
     """conftest imports jaxwalk before JAX starts its backend, so the tests run with the workaround."""
     assert _xla.FLAG in os.environ.get("XLA_FLAGS", "") or os.environ.get("JAXWALK_KEEP_XLA_FLAGS")
+    assert os.environ.get("PJRT_NPROC") or os.environ.get("JAXWALK_KEEP_XLA_FLAGS")
