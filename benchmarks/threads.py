@@ -4,7 +4,8 @@ jaxwalk sets ``PJRT_NPROC=1`` when it is imported (``jaxwalk/_xla.py``). This sc
 that buys, each setting in its own child process (XLA reads the variable once, when its backend
 starts), on the default walker at -1 deg from ``initial_state``:
 
-* **walk**: on one host device (what a script that calls jaxwalk gets), one ``simulate_adaptive`` walk of ``--seconds`` (75 s = the paper's 100 steps), sampled
+* **walk**: on one host device (what a script that calls jaxwalk gets), one ``simulate_adaptive``
+  walk of ``--seconds`` (75 s = the paper's 100 steps), sampled
   every 10 ms: the first call (compile and run, cold cache), then wall and process CPU time of
   ``--repeats`` calls (median; min beside it), steps, and the largest difference of the states
   against the other setting's run;
@@ -20,6 +21,7 @@ starts), on the default walker at -1 deg from ``initial_state``:
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -37,10 +39,10 @@ def child(args) -> dict:
     sys.path.insert(0, str(REPO))
     import importlib
 
-    import jaxwalk  # noqa: F401  (before JAX starts: XLA_FLAGS; PJRT_NPROC is the parent's choice)
     import jax
     import jax.numpy as jnp
 
+    import jaxwalk  # noqa: F401  (before JAX starts: XLA_FLAGS; PJRT_NPROC is the parent's choice)
     from jaxwalk.initial import initial_state
     from jaxwalk.params import WalkerConfig
     from jaxwalk.presets import default_params
@@ -68,7 +70,7 @@ def child(args) -> dict:
         p = default_params(-1.0)
         s0 = initial_state(p, knee)
         n_out = round(args.seconds / 0.01)
-        run = lambda p, s0: simulate.simulate_adaptive(p, s0, config, n_out, 0.01)  # noqa: E731
+        run = functools.partial(simulate.simulate_adaptive, config=config, n_out=n_out, out_dt=0.01)
         _, first, _ = timed(run, p, s0)
         tr, walls, cpus = repeat(run, p, s0)
         out[knee] = dict(
@@ -149,7 +151,8 @@ def main() -> None:
         for r, ratio in ((many, ""), (one, f"{many['batch']['wall'] / one['batch']['wall']:.2f}x")):
             b = r["batch"]
             print(
-                f"| pin batch {args.batch} x {args.batch_seconds:g} s, {r['batch_devices']} devices | {r['threads']} | - "
+                f"| pin batch {args.batch} x {args.batch_seconds:g} s, {r['batch_devices']} devices "
+                f"| {r['threads']} | - "
                 f"| {b['wall']:.2f} | {b['cpu']:.2f} | {b['steps']} | {ratio} | - |"
             )
 
