@@ -1,0 +1,340 @@
+"""The trade-off front between heel-strike force and the stability boundary of the four-bar walker.
+
+Each point of the front is one gradient optimisation (:func:`optimize.loop.run`, Adam) from Table I's
+knee of the weighted objective
+
+    J_alpha = (1 - alpha) impact / impact_TI + alpha rho / rho_TI   (+ the stability and clearance penalties)
+
+at the design slope, the two terms scaled by Table I's values so that ``alpha`` in [0, 1] runs from
+"lowest heel-strike force" (0) to "smallest spectral radius" (1). Both terms are evaluated on one
+periodic gait, at the design slope (default -0.4 deg): there the spectral radius ranks designs by
+the slope at which their gait loses stability with Spearman -0.976 (8 designs,
+``optimize.efficiency_proxy``, docs/optimize.md); a gait at a second slope would double every
+evaluation's cost.
+
+Each optimum (and Table I) is then verified by :func:`optimize.report.verify`: the slope
+continuation of its periodic gait towards flat ground, with the slope where it loses stability,
+and the paper's protocol (100 steps on each slope from the previous slope's gait). The front's
+efficiency axis is that *measured* boundary, not the proxy: the interpolated slope where the
+spectral radius crosses 1, else the shallowest stable slope followed. :func:`summary` says which
+points beat Table I on both axes.
+
+The weightings run one after the other, not ``vmap``-ed: a batch of Newton solves runs in lockstep
+(its slowest member's iteration count), a batched value-and-gradient program would be a second
+compile of the largest program, and batching buys a single-core CPU little (docs/performance.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: weightings of the default front: 8 points from impact only to spectral radius only
+DEFAULT_ALPHAS = tuple(float(a) for a in np.linspace(0.0, 1.0, 8))
+
+
+@dataclasses.dataclass(frozen=True)
+class FrontSettings:
+    """Settings of :func:`run_front` (host side).
+
+    Attributes:
+        slope_deg: design slope [deg] (paper sign); both objectives are evaluated there.
+        guess_from_deg: slope at which Table I's gait is guessed from rest before it is followed to
+            ``slope_deg`` (a walk from rest near the boundary may fall although the gait exists).
+        alphas: the weightings (each in [0, 1]; see the module docstring).
+        iters: Adam iterations per weighting; lr: its learning rate (design units).
+        slopes_deg: slopes of the verification continuation and protocol (default: from the design
+            slope to -0.1 deg in 0.05 deg steps); None with ``verify`` False.
+        walk_steps: steps of each protocol walk.
+        verify: run the verification (without it the front has no boundary axis).
+        param_set: the lab parameter set.
+        w_clearance: weight of the swing-foot clearance penalty (``ObjectiveSpec``; default 0: the
+            verification measures whether a design's gait survives, and the penalty's default floor,
+            0.04 mm, was set for the -1 deg gait).
+    """
+
+    slope_deg: float = -0.4
+    guess_from_deg: float | None = -1.0
+    alphas: tuple = DEFAULT_ALPHAS
+    iters: int = 8
+    lr: float = 0.25
+    slopes_deg: tuple | None = None
+    walk_steps: int = 100
+    verify: bool = True
+    param_set: str = "A"
+    w_clearance: float = 0.0
+
+    def __post_init__(self):
+        if not self.alphas or any(not (0.0 <= float(a) <= 1.0) for a in self.alphas):
+            raise ValueError(
+                f"front alphas must be a non-empty list of weights in [0, 1], got {self.alphas!r}"
+            )
+        if not (-5.0 <= float(self.slope_deg) < 0.0):
+            raise ValueError(f"front slope_deg must be in [-5, 0) deg (downhill), got {self.slope_deg!r}")
+        if isinstance(self.iters, bool) or not isinstance(self.iters, int) or self.iters < 1:
+            raise ValueError(f"front iters must be an integer >= 1, got {self.iters!r}")
+        if isinstance(self.walk_steps, bool) or not isinstance(self.walk_steps, int) or self.walk_steps < 1:
+            raise ValueError(f"front walk_steps must be an integer >= 1, got {self.walk_steps!r}")
+        if self.slopes_deg is not None and len(self.slopes_deg) < 1:
+            raise ValueError("front slopes_deg must hold at least one slope")
+
+    def verification_slopes(self) -> list[float]:
+        if self.slopes_deg is not None:
+            return [float(s) for s in self.slopes_deg]
+        n = round((-0.1 - self.slope_deg) / 0.05)
+        return [round(self.slope_deg + 0.05 * k, 6) for k in range(max(n, 0) + 1)]
+
+
+def weights(alpha: float, impact0: float, rho0: float) -> dict:
+    """``w_impact`` and ``w_efficiency`` of weighting ``alpha``, scaled by Table I's values."""
+    return dict(w_impact=(1.0 - alpha) / impact0, w_efficiency=alpha / rho0)
+
+
+def boundary(row: dict) -> dict:
+    """The measured stability boundary of a verified design: ``slope_deg`` (the interpolated crossing
+    of the spectral radius through 1, else the last stable slope followed), ``how`` and ``cot``."""
+    loss = row.get("loss_of_stability") or {}
+    s = loss.get("slope_deg")
+    if s is None:
+        s = loss.get("last_stable_deg")
+    return dict(
+        slope_deg=s,
+        last_stable_deg=loss.get("last_stable_deg"),
+        how=loss.get("how"),
+        cot=None if s is None else abs(math.sin(math.radians(s))),
+    )
+
+
+def _point(row: dict, impact0: float) -> dict:
+    b = boundary(row)
+    walked = row.get("last_walked") or {}
+    return dict(
+        b_mm=[1e3 * row[k] for k in ("b1", "b2", "b3", "b4")],
+        theta_bt_deg=row["theta_bt_deg"],
+        impact=row["impact"],
+        impact_rel=row["impact"] / impact0,
+        impact_max=row["impact_max"],
+        grf_raw=(row.get("descriptors") or {}).get("grf_raw"),
+        grf_loading=(row.get("descriptors") or {}).get("grf_loading"),
+        rho=row["rho"],
+        boundary_deg=b["slope_deg"],
+        boundary_cot=b["cot"],
+        last_stable_deg=b["last_stable_deg"],
+        how=b["how"],
+        last_walked_deg=walked.get("slope_deg"),
+        walk_steps=(row.get("walk") or {}).get("steps"),
+    )
+
+
+def summary(front: dict) -> dict:
+    """Which points beat Table I on both axes (lower impact and a shallower boundary), which are
+    Pareto-optimal among all points (Table I included)."""
+    ti = front["table_i"]
+    pts = [p for p in front["points"] if p.get("boundary_deg") is not None]
+    allp = pts + ([ti] if ti.get("boundary_deg") is not None else [])
+
+    def dominates(a, b):  # a at least as good on both, better on one; shallower = larger (negative) slope
+        ge = a["impact"] <= b["impact"] and a["boundary_deg"] >= b["boundary_deg"]
+        return ge and (a["impact"] < b["impact"] or a["boundary_deg"] > b["boundary_deg"])
+
+    better = [
+        p["alpha"]
+        for p in pts
+        if ti.get("boundary_deg") is not None
+        and p["impact"] < ti["impact"]
+        and p["boundary_deg"] > ti["boundary_deg"]
+    ]
+    pareto = [p.get("alpha", "table_i") for p in allp if not any(dominates(o, p) for o in allp if o is not p)]
+    return dict(beats_table_i_on_both=better, pareto=pareto)
+
+
+def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
+    """Optimise every weighting, verify every optimum and Table I, write ``front.json`` (after every
+    point: an interrupted front keeps what it has), ``front.md`` and ``front.png`` into ``out``.
+
+    Returns:
+        dict: settings, ``table_i`` and ``points`` (one per weighting, its ``alpha``, links, impact,
+        spectral radius, boundary and protocol; or its ``failure``), ``summary``, times.
+    """
+    from jaxwalk.cli_common import KNEECAP_LAWS
+    from jaxwalk.params import WalkerConfig
+    from jaxwalk.presets import default_params
+    from jaxwalk.validate import validate
+    from optimize import report
+    from optimize.loop import LoopSettings, run
+    from optimize.objectives import (
+        DesignFailure,
+        ObjectiveSpec,
+        evaluate,
+        failure_message,
+        followed_guess,
+        gait_guess,
+    )
+    from optimize.params import make_parametrization
+
+    stream = sys.stderr if stream is None else stream
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    base = default_params(float(settings.slope_deg), settings.param_set)
+    config = WalkerConfig(knee="fourbar", **KNEECAP_LAWS["paper"])
+    validate(base, config)
+    par = make_parametrization(base)
+    say = (lambda msg: print(f"[front] {msg}", file=stream, flush=True)) if stream else (lambda msg: None)
+    g0 = settings.guess_from_deg
+    if g0 is None or float(g0) == float(settings.slope_deg):
+        say(f"guess of the Table I gait at {settings.slope_deg} deg ...")
+        x0 = gait_guess(base, config)
+    else:
+        say(f"Table I gait guessed at {g0} deg, followed to {settings.slope_deg} deg ...")
+        x0 = followed_guess(base, config, float(g0), stream=stream)
+    spec0 = ObjectiveSpec.make(w_clearance=settings.w_clearance)
+    ev0 = evaluate(np.zeros(4), x0, base, spec0, par, config, grad=False)
+    if not bool(ev0.ok):
+        raise DesignFailure(
+            f"Table I has no periodic gait at {settings.slope_deg} deg: {failure_message(ev0)}"
+        )
+    impact0, rho0 = float(ev0.impact), float(ev0.gait.spectral_radius)
+    x0 = np.asarray(ev0.gait.x)
+    slopes = settings.verification_slopes() if settings.verify else None
+    front = dict(
+        settings=dataclasses.asdict(settings) | {"slopes_deg": slopes},
+        table_i=dict(impact=impact0, rho=rho0),
+        points=[],
+    )
+
+    def save():
+        front["elapsed_s"] = time.perf_counter() - t0
+        (out / "front.json").write_text(json.dumps(front, indent=1, default=_jsonable))
+
+    def verified(z, x, spec):
+        row = report.verify(
+            z, base, par, config, x, spec=spec, n_steps=settings.walk_steps, slopes_deg=slopes, stream=False
+        )
+        return _point(row, impact0) | {"verification": row}
+
+    if settings.verify:
+        say("verifying Table I ...")
+        front["table_i"] = verified(np.zeros(4), x0, spec0) | {"alpha": None}
+        save()
+    for k, alpha in enumerate(settings.alphas):
+        alpha = float(alpha)
+        spec = ObjectiveSpec.make(**weights(alpha, impact0, rho0), w_clearance=settings.w_clearance)
+        say(f"weighting {k + 1}/{len(settings.alphas)}: alpha {alpha:.3f} ...")
+        t1 = time.perf_counter()
+        loop = LoopSettings(learning_rate=settings.lr, max_iters=settings.iters, patience=settings.iters)
+        try:
+            res = run(
+                base, config, par, spec, x0, settings=loop, log_path=out / f"log_{k}.jsonl", stream=stream
+            )
+        except DesignFailure as err:
+            front["points"].append(dict(alpha=alpha, failure=str(err)))
+            save()
+            continue
+        pt = dict(
+            alpha=alpha, z=np.asarray(res.z).tolist(), iterations=len(res.history), stop=res.stop_reason
+        )
+        ev = res.evaluation
+        pt |= dict(
+            impact=float(ev.impact), rho=float(ev.gait.spectral_radius), impact_rel=float(ev.impact) / impact0
+        )
+        pt["optimisation_s"] = time.perf_counter() - t1
+        if settings.verify:
+            try:
+                pt |= verified(res.z, np.asarray(ev.gait.x), spec)
+            except DesignFailure as err:
+                pt["failure"] = f"verification: {err}"
+        pt["total_s"] = time.perf_counter() - t1
+        front["points"].append(pt)
+        save()
+    front["summary"] = summary(front) if settings.verify else None
+    save()
+    (out / "front.md").write_text(front_table(front) + "\n")
+    if settings.verify:
+        plot_front(front, out / "front.png")
+    say(f"done in {time.perf_counter() - t0:.0f} s: {out / 'front.md'}")
+    return front
+
+
+def _jsonable(v):
+    if isinstance(v, np.ndarray | np.generic):
+        return v.tolist()
+    if hasattr(v, "__array__"):
+        return np.asarray(v).tolist()
+    if isinstance(v, complex):
+        return [v.real, v.imag]
+    raise TypeError(f"not JSON serialisable: {type(v).__name__}")
+
+
+def _f(v, fmt):
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
+
+
+def front_table(front: dict) -> str:
+    """Markdown table of the front: one row per point, Table I first."""
+    head = (
+        "| design | alpha | b1, b2, b3, b4 [mm] | impact [W] (vs Table I) | spectral radius | boundary [deg] "
+        "| how the gait is lost | shallowest slope walked [deg] | time [s] |"
+    )
+    lines = [head, "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    rows = [("Table I", front["table_i"])] + [(f"alpha {p['alpha']:.3f}", p) for p in front["points"]]
+    for name, p in rows:
+        if p.get("failure") and "impact" not in p:
+            lines.append(f"| {name} | {_f(p.get('alpha'), '.3f')} | - | - | - | - | {p['failure']} | - | - |")
+            continue
+        b = ", ".join(f"{v:.2f}" for v in p["b_mm"]) if "b_mm" in p else "-"
+        rel = p.get("impact_rel")
+        imp = f"{p['impact']:.4f} ({100 * (rel - 1):+.2f} %)" if rel is not None else f"{p['impact']:.4f}"
+        bd = _f(p.get("boundary_deg"), ".3f")
+        lines.append(
+            f"| {name} | {_f(p.get('alpha'), '.3f')} | {b} | {imp} | {p['rho']:.4f} | {bd} "
+            f"| {p.get('how') or p.get('failure') or '-'} | {_f(p.get('last_walked_deg'), '.2f')} "
+            f"| {_f(p.get('total_s'), '.0f')} |"
+        )
+    s = front.get("summary")
+    if s:
+        better = s["beats_table_i_on_both"]
+        lines += ["", f"Beats Table I on both axes: {', '.join(f'alpha {a:.3f}' for a in better) or 'none'}."]
+        names = (a if isinstance(a, str) else f"alpha {a:.3f}" for a in s["pareto"])
+        lines.append(f"Pareto-optimal: {', '.join(names)}.")
+    return "\n".join(lines)
+
+
+def plot_front(front: dict, path) -> None:
+    """Impact (relative to Table I) against the measured stability boundary, Table I marked (small PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = [p for p in front["points"] if p.get("boundary_deg") is not None]
+    fig, ax = plt.subplots(figsize=(5.2, 3.8), dpi=100)
+    if pts:
+        sc = ax.scatter(
+            [p["boundary_deg"] for p in pts],
+            [100 * (p["impact_rel"] - 1) for p in pts],
+            c=[p["alpha"] for p in pts],
+            cmap="viridis",
+            vmin=0,
+            vmax=1,
+            zorder=3,
+        )
+        fig.colorbar(sc, ax=ax, label="alpha (0: impact only, 1: spectral radius only)")
+    ti = front["table_i"]
+    if ti.get("boundary_deg") is not None:
+        ax.plot([ti["boundary_deg"]], [0.0], "r*", ms=14, label="Table I", zorder=4)
+        ax.axhline(0.0, color="r", lw=0.5)
+        ax.axvline(ti["boundary_deg"], color="r", lw=0.5)
+    ax.set_xlabel("stability boundary [deg] (shallower to the right)")
+    ax.set_ylabel("impact objective vs Table I [%]")
+    ax.set_title(f"four-bar knee designs, optimised at {front['settings']['slope_deg']} deg", fontsize=9)
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
