@@ -16,6 +16,7 @@ Commands:
     reproduce  paper Figs. 3-8 and REPORT.md, claim by claim (``--quick`` for CI; jaxwalk.cli_reproduce)
     sweep   many walkers at once (vmap, sharding, resumable results; TOML or flags)
     optimize  gradient-based design of the four-bar (the ``optimize`` package; also python -m optimize)
+    optimize-front  the heel-strike force / stability boundary front (also python -m optimize.cli_front)
 """
 
 from __future__ import annotations
@@ -374,6 +375,16 @@ def _add_optimize(subparsers) -> None:
     add_optimize(subparsers)
 
 
+def _add_optimize_front(subparsers) -> None:
+    try:  # as _add_optimize
+        from optimize.cli_front import add_optimize_front
+    except ModuleNotFoundError as e:
+        if e.name != "optimize":
+            raise
+        return
+    add_optimize_front(subparsers)
+
+
 SUBCOMMANDS: list[Callable] = [
     _add_knee,
     _add_params,
@@ -382,6 +393,7 @@ SUBCOMMANDS: list[Callable] = [
     _add_reproduce,
     _add_sweep,
     _add_optimize,
+    _add_optimize_front,
 ]
 
 

@@ -150,7 +150,11 @@ def summary(front: dict) -> dict:
         and p["impact"] < ti["impact"]
         and p["boundary_deg"] > ti["boundary_deg"]
     ]
-    pareto = [p.get("alpha", "table_i") for p in allp if not any(dominates(o, p) for o in allp if o is not p)]
+    pareto = [
+        "table_i" if p is ti else p["alpha"]
+        for p in allp
+        if not any(dominates(o, p) for o in allp if o is not p)
+    ]
     return dict(beats_table_i_on_both=better, pareto=pareto)
 
 

@@ -60,7 +60,7 @@ def test_a_command_is_required(capsys):
     assert err.startswith("jaxwalk: error:") and "knee" in err and len(err.strip().splitlines()) == 1
 
 
-COMMANDS = ("knee", "params", "walk", "gait", "reproduce", "sweep", "optimize")
+COMMANDS = ("knee", "params", "walk", "gait", "reproduce", "sweep", "optimize", "optimize-front")
 WALKER_COMMANDS = ("walk", "gait", "reproduce", "sweep")
 
 

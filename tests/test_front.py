@@ -1,0 +1,151 @@
+"""optimize.front: the trade-off front's weightings, boundary, Pareto summary, table, figure and CLI.
+
+The fast tests use made-up verification rows. The end-to-end front (two weightings, two Adam
+iterations each, a two-slope verification) is ``slow``: on the 2-core CPU its compiles alone (the
+periodic-gait solver, the value-and-gradient program, the objective, the protocol walks) take ~5 of
+its ~10 min, which the CI budget (6 min for the whole suite) cannot hold.
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from optimize import cli_front, front
+
+
+def _row(b, impact, rho, loss, walked=-0.3):
+    return dict(
+        b1=b[0],
+        b2=b[1],
+        b3=b[2],
+        b4=b[3],
+        theta_bt_deg=60.0,
+        impact=impact,
+        impact_max=impact * 0.99,
+        rho=rho,
+        descriptors=dict(grf_raw=500.0, grf_loading=200.0),
+        loss_of_stability=loss,
+        last_walked=dict(slope_deg=walked),
+        walk=dict(steps=100),
+    )
+
+
+def test_weights_scale_both_terms_by_table_i():
+    w = front.weights(0.25, impact0=4.0, rho0=0.5)
+    assert w == dict(w_impact=0.75 / 4.0, w_efficiency=0.25 / 0.5)
+    # at Table I every weighting's objective (without penalties) is 1
+    for a in front.DEFAULT_ALPHAS:
+        w = front.weights(a, 4.0, 0.5)
+        assert w["w_impact"] * 4.0 + w["w_efficiency"] * 0.5 == pytest.approx(1.0)
+    assert (
+        front.DEFAULT_ALPHAS[0] == 0.0 and front.DEFAULT_ALPHAS[-1] == 1.0 and len(front.DEFAULT_ALPHAS) == 8
+    )
+
+
+def test_boundary_prefers_the_interpolated_crossing_over_the_last_stable_slope():
+    crossing = _row((0.018,) * 4, 4.0, 0.4, dict(slope_deg=-0.28, last_stable_deg=-0.3, how="fold"))
+    b = front.boundary(crossing)
+    assert b["slope_deg"] == -0.28 and b["cot"] == pytest.approx(math.sin(math.radians(0.28)))
+    lost = _row((0.018,) * 4, 4.0, 0.4, dict(slope_deg=None, last_stable_deg=-0.25, how="Newton lost"))
+    assert front.boundary(lost)["slope_deg"] == -0.25
+    assert front.boundary({})["slope_deg"] is None
+
+
+def _front():
+    def pt(alpha, impact, bd):
+        row = _row((0.018, 0.019, 0.0077, 0.018), impact, 0.4, dict(slope_deg=bd, last_stable_deg=bd - 0.02))
+        return front._point(row, 4.0) | {"alpha": alpha, "total_s": 10.0}
+
+    return dict(
+        settings=dict(slope_deg=-0.4),
+        table_i=pt(None, 4.0, -0.28) | {"alpha": None},
+        points=[
+            pt(0.0, 3.9, -0.29),
+            pt(0.5, 3.95, -0.27),
+            pt(1.0, 4.1, -0.25),
+            dict(alpha=0.7, failure="fell"),
+        ],
+    )
+
+
+def test_summary_finds_designs_better_on_both_axes_and_the_pareto_set():
+    f = _front()
+    s = front.summary(f)
+    assert s["beats_table_i_on_both"] == [0.5]  # lower impact and a shallower boundary
+    # 0.0: lowest impact; 0.5 and 1.0 trade; Table I is dominated by 0.5
+    assert s["pareto"] == [0.0, 0.5, 1.0]
+    f["points"][1]["boundary_deg"] = -0.30  # now nothing beats Table I on both
+    s = front.summary(f)
+    assert s["beats_table_i_on_both"] == [] and "table_i" in s["pareto"]
+
+
+def test_table_and_figure(tmp_path):
+    f = _front()
+    f["summary"] = front.summary(f)
+    text = front.front_table(f)
+    lines = text.splitlines()
+    assert lines[0].startswith("| design | alpha | b1, b2, b3, b4 [mm]")
+    assert "| Table I |" in lines[2] and "18.00, 19.00, 7.70, 18.00" in lines[2]
+    assert "-2.50 %" in text and "fell" in text and "Beats Table I on both axes: alpha 0.500." in text
+    front.plot_front(f, tmp_path / "front.png")
+    assert (tmp_path / "front.png").stat().st_size < 200_000
+
+
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        (dict(alphas=(0.0, 1.5)), "alphas"),
+        (dict(alphas=()), "alphas"),
+        (dict(slope_deg=0.5), "slope_deg"),
+        (dict(iters=0), "iters"),
+        (dict(walk_steps=2.5), "walk_steps"),
+        (dict(slopes_deg=()), "slopes_deg"),
+    ],
+)
+def test_bad_settings_are_named(kw, match):
+    with pytest.raises(ValueError, match=match):
+        front.FrontSettings(**kw)
+
+
+def test_default_verification_slopes_run_to_a_tenth_of_a_degree():
+    assert front.FrontSettings().verification_slopes() == [-0.4, -0.35, -0.3, -0.25, -0.2, -0.15, -0.1]
+    assert front.FrontSettings(slopes_deg=(-0.4, -0.3)).verification_slopes() == [-0.4, -0.3]
+
+
+def test_cli_rejects_bad_flags_before_simulating(tmp_path, capsys):
+    out = tmp_path / "f"
+    assert cli_front.main(["--alphas", "0", "2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "alphas" in err and len(err.strip().splitlines()) == 1 and not out.exists()
+    assert cli_front.main(["--lr", "0", "--out", str(out)]) == 2
+    assert "--lr" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_short_front_runs_end_to_end(tmp_path):
+    """Two weightings (impact only, spectral radius only), two Adam iterations each, verified on two
+    slopes with 3-step protocol walks: every output written, each weighting lowers its own
+    objective, and the table and summary are those of the points."""
+    from jaxwalk.io import enable_compilation_cache
+
+    enable_compilation_cache()
+    s = front.FrontSettings(alphas=(0.0, 1.0), iters=2, slopes_deg=(-0.4, -0.35), walk_steps=3)
+    f = front.run_front(s, tmp_path, stream=False)
+    assert {p.name for p in tmp_path.iterdir()} >= {"front.json", "front.md", "front.png", "log_0.jsonl"}
+    saved = json.loads((tmp_path / "front.json").read_text())
+    assert len(saved["points"]) == 2 and saved["summary"] == f["summary"]
+    ti = f["table_i"]
+    for p in f["points"]:
+        assert "failure" not in p, p
+        log = [
+            json.loads(line)
+            for line in (tmp_path / f"log_{f['points'].index(p)}.jsonl").read_text().splitlines()
+        ]
+        assert [h["ok"] for h in log] == [True, True]
+        assert log[1]["objective"] < log[0]["objective"] == pytest.approx(1.0, abs=1e-9)
+        assert p["boundary_deg"] is not None and p["walk_steps"] == 3
+    impact_only, rho_only = f["points"]
+    assert impact_only["impact"] < ti["impact"] and rho_only["rho"] < ti["rho"]
+    assert np.isfinite(ti["impact"]) and ti["impact_rel"] == pytest.approx(1.0)
