@@ -15,9 +15,10 @@ evaluation's cost.
 Each optimum (and Table I) is then verified by :func:`optimize.report.verify`: the slope
 continuation of its periodic gait towards flat ground, with the slope where it loses stability,
 and the paper's protocol (100 steps on each slope from the previous slope's gait). The front's
-efficiency axis is that *measured* boundary, not the proxy: the interpolated slope where the
-spectral radius crosses 1, else the shallowest stable slope followed. :func:`summary` says which
-points beat Table I on both axes.
+efficiency axis is that *measured* boundary, not the proxy: the shallowest slope with a stable
+periodic gait, refined to 0.01 deg between the continuation's last stable slope and the next
+(:func:`refine_boundary`; COT = sin of it). :func:`summary` says which points beat Table I on both
+axes.
 
 The weightings run one after the other, not ``vmap``-ed: a batch of Newton solves runs in lockstep
 (its slowest member's iteration count), a batched value-and-gradient program would be a second
@@ -35,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+#: [deg] grid of the refined stability boundary (:func:`refine_boundary`)
+REFINE_STEP_DEG = 0.01
 #: weightings of the default front: 8 points from impact only to spectral radius only
 DEFAULT_ALPHAS = tuple(float(a) for a in np.linspace(0.0, 1.0, 8))
 
@@ -96,19 +99,66 @@ def weights(alpha: float, impact0: float, rho0: float) -> dict:
     return dict(w_impact=(1.0 - alpha) / impact0, w_efficiency=alpha / rho0)
 
 
-def boundary(row: dict) -> dict:
-    """The measured stability boundary of a verified design: ``slope_deg`` (the interpolated crossing
-    of the spectral radius through 1, else the last stable slope followed), ``how`` and ``cot``."""
-    loss = row.get("loss_of_stability") or {}
-    s = loss.get("slope_deg")
-    if s is None:
-        s = loss.get("last_stable_deg")
+def _stable(g: dict) -> bool:
+    return bool(g["converged"]) and g["spectral_radius"] < 1.0
+
+
+def refine_boundary(p, config, records: list[dict], step: float = REFINE_STEP_DEG) -> dict | None:
+    """The stability boundary on a ``step`` grid: the gait followed from the last stable slope of the
+    coarse continuation ``records`` (:func:`jaxwalk.continuation.follow_gait`'s, steep to flat) to the
+    first slope after it that is not stable.
+
+    The spectral radius does not cross 1 smoothly here: on the designs seen it jumps from ~0.55 to
+    ~1.25 between two slopes 0.01 deg apart, so an interpolated crossing is no better than the bracket.
+
+    Returns:
+        None if the coarse records hold no stable slope followed by one that is not; else
+        ``stable_deg`` (the shallowest stable slope on the fine grid), ``unstable_deg`` (the next),
+        ``how`` (the stability text there), ``step`` and ``rows`` (slope, converged, spectral radius).
+    """
+    from jaxwalk import continuation
+
+    last = nxt = None
+    for r in records:
+        if not _stable(r):
+            nxt = r
+            break
+        last = r
+    if last is None or nxt is None:
+        return None
+    n = max(1, round((nxt["slope_deg"] - last["slope_deg"]) / step))
+    slopes = [round(last["slope_deg"] + k * step, 9) for k in range(n + 1)]
+    gaits = continuation.follow_gait(p, config, slopes, np.asarray(last["x"]), stream=False)
+    stable_deg, unstable = slopes[0], None
+    for g in gaits:
+        if not _stable(g):
+            unstable = g
+            break
+        stable_deg = g["slope_deg"]
     return dict(
-        slope_deg=s,
-        last_stable_deg=loss.get("last_stable_deg"),
-        how=loss.get("how"),
-        cot=None if s is None else abs(math.sin(math.radians(s))),
+        stable_deg=stable_deg,
+        unstable_deg=None if unstable is None else unstable["slope_deg"],
+        how="stable on the whole bracket" if unstable is None else unstable["stability"],
+        step=step,
+        rows=[(g["slope_deg"], bool(g["converged"]), float(g["spectral_radius"])) for g in gaits],
     )
+
+
+def boundary(row: dict) -> dict:
+    """The measured stability boundary of a verified design: ``slope_deg``, the shallowest stable
+    slope (on the refined grid, :func:`refine_boundary`, where the row has ``refined``; else on the
+    continuation's, where a design stable over the whole range is censored at its end), ``next_deg``
+    (the first slope after it that is not stable: the boundary lies between the two), ``how`` and
+    ``cot`` (sin of ``slope_deg``)."""
+    loss = row.get("loss_of_stability") or {}
+    ref = row.get("refined")
+    if ref:
+        s, nxt, how = ref["stable_deg"], ref["unstable_deg"], ref["how"]
+    else:
+        s, how = loss.get("last_stable_deg"), loss.get("how")
+        later = [r["slope_deg"] for r in row.get("continuation", []) if s is not None and r["slope_deg"] > s]
+        nxt = later[0] if later else None
+    return dict(slope_deg=s, next_deg=nxt, how=how, cot=None if s is None else abs(math.sin(math.radians(s))))
 
 
 def _point(row: dict, impact0: float) -> dict:
@@ -124,8 +174,8 @@ def _point(row: dict, impact0: float) -> dict:
         grf_loading=(row.get("descriptors") or {}).get("grf_loading"),
         rho=row["rho"],
         boundary_deg=b["slope_deg"],
+        boundary_next_deg=b["next_deg"],
         boundary_cot=b["cot"],
-        last_stable_deg=b["last_stable_deg"],
         how=b["how"],
         last_walked_deg=walked.get("slope_deg"),
         walk_steps=(row.get("walk") or {}).get("steps"),
@@ -166,6 +216,8 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
         dict: settings, ``table_i`` and ``points`` (one per weighting, its ``alpha``, links, impact,
         spectral radius, boundary and protocol; or its ``failure``), ``summary``, times.
     """
+    import jax.numpy as jnp
+
     from jaxwalk.cli_common import KNEECAP_LAWS
     from jaxwalk.params import WalkerConfig
     from jaxwalk.presets import default_params
@@ -220,6 +272,9 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
     def verified(z, x, spec):
         row = report.verify(
             z, base, par, config, x, spec=spec, n_steps=settings.walk_steps, slopes_deg=slopes, stream=False
+        )
+        row["refined"] = refine_boundary(
+            par.params(jnp.asarray(z, jnp.float64), base), config, row["continuation"]
         )
         return _point(row, impact0) | {"verification": row}
 
@@ -283,8 +338,9 @@ def _f(v, fmt):
 def front_table(front: dict) -> str:
     """Markdown table of the front: one row per point, Table I first."""
     head = (
-        "| design | alpha | b1, b2, b3, b4 [mm] | impact [W] (vs Table I) | spectral radius | boundary [deg] "
-        "| how the gait is lost | shallowest slope walked [deg] | time [s] |"
+        "| design | alpha | b1, b2, b3, b4 [mm] | impact [W] (vs Table I) | spectral radius "
+        "| shallowest stable [deg] | how the gait is lost | shallowest slope walked (protocol) [deg] "
+        "| time [s] |"
     )
     lines = [head, "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     rows = [("Table I", front["table_i"])] + [(f"alpha {p['alpha']:.3f}", p) for p in front["points"]]
@@ -295,7 +351,9 @@ def front_table(front: dict) -> str:
         b = ", ".join(f"{v:.2f}" for v in p["b_mm"]) if "b_mm" in p else "-"
         rel = p.get("impact_rel")
         imp = f"{p['impact']:.4f} ({100 * (rel - 1):+.2f} %)" if rel is not None else f"{p['impact']:.4f}"
-        bd = _f(p.get("boundary_deg"), ".3f")
+        bd = _f(p.get("boundary_deg"), ".2f")
+        if p.get("boundary_next_deg") is not None:
+            bd += f" (not at {p['boundary_next_deg']:.2f})"
         lines.append(
             f"| {name} | {_f(p.get('alpha'), '.3f')} | {b} | {imp} | {p['rho']:.4f} | {bd} "
             f"| {p.get('how') or p.get('failure') or '-'} | {_f(p.get('last_walked_deg'), '.2f')} "
@@ -319,15 +377,22 @@ def plot_front(front: dict, path) -> None:
 
     pts = [p for p in front["points"] if p.get("boundary_deg") is not None]
     fig, ax = plt.subplots(figsize=(5.2, 3.8), dpi=100)
+    cmap = plt.get_cmap("viridis")
+    for p in pts:  # the bracket: stable at the point, not at the end of its bar
+        nxt = p.get("boundary_next_deg")
+        if nxt is not None:
+            y = 100 * (p["impact_rel"] - 1)
+            ax.plot([p["boundary_deg"], nxt], [y, y], "-", color=cmap(p["alpha"]), lw=1, zorder=2)
     if pts:
         sc = ax.scatter(
             [p["boundary_deg"] for p in pts],
             [100 * (p["impact_rel"] - 1) for p in pts],
             c=[p["alpha"] for p in pts],
-            cmap="viridis",
+            cmap=cmap,
             vmin=0,
             vmax=1,
             zorder=3,
+            label="optimised design (bar: to the first unstable slope)",
         )
         fig.colorbar(sc, ax=ax, label="alpha (0: impact only, 1: spectral radius only)")
     ti = front["table_i"]
@@ -335,10 +400,10 @@ def plot_front(front: dict, path) -> None:
         ax.plot([ti["boundary_deg"]], [0.0], "r*", ms=14, label="Table I", zorder=4)
         ax.axhline(0.0, color="r", lw=0.5)
         ax.axvline(ti["boundary_deg"], color="r", lw=0.5)
-    ax.set_xlabel("stability boundary [deg] (shallower to the right)")
+    ax.set_xlabel("shallowest stable slope [deg] (shallower to the right)")
     ax.set_ylabel("impact objective vs Table I [%]")
     ax.set_title(f"four-bar knee designs, optimised at {front['settings']['slope_deg']} deg", fontsize=9)
-    ax.legend(fontsize=8, loc="best")
+    ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

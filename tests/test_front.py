@@ -44,18 +44,44 @@ def test_weights_scale_both_terms_by_table_i():
     )
 
 
-def test_boundary_prefers_the_interpolated_crossing_over_the_last_stable_slope():
-    crossing = _row((0.018,) * 4, 4.0, 0.4, dict(slope_deg=-0.28, last_stable_deg=-0.3, how="fold"))
-    b = front.boundary(crossing)
-    assert b["slope_deg"] == -0.28 and b["cot"] == pytest.approx(math.sin(math.radians(0.28)))
-    lost = _row((0.018,) * 4, 4.0, 0.4, dict(slope_deg=None, last_stable_deg=-0.25, how="Newton lost"))
-    assert front.boundary(lost)["slope_deg"] == -0.25
+def test_boundary_is_the_shallowest_stable_slope_refined_where_there_is_a_bracket():
+    coarse = _row((0.018,) * 4, 4.0, 0.4, dict(slope_deg=-0.28, last_stable_deg=-0.3, how="fold"))
+    coarse["continuation"] = [dict(slope_deg=s) for s in (-0.35, -0.3, -0.25, -0.2)]
+    b = front.boundary(coarse)
+    assert (b["slope_deg"], b["next_deg"], b["how"]) == (-0.3, -0.25, "fold")
+    assert b["cot"] == pytest.approx(math.sin(math.radians(0.3)))
+    coarse["refined"] = dict(stable_deg=-0.27, unstable_deg=-0.26, how="Neimark-Sacker")
+    b = front.boundary(coarse)
+    assert (b["slope_deg"], b["next_deg"], b["how"]) == (-0.27, -0.26, "Neimark-Sacker")
     assert front.boundary({})["slope_deg"] is None
+
+
+def test_refine_boundary_brackets_the_loss_on_the_fine_grid(monkeypatch):
+    """On a stand-in continuation whose gait is stable up to -0.27 deg: the bracket (-0.27, -0.26),
+    followed from the last stable coarse slope's gait in 0.01 deg steps."""
+    from jaxwalk import continuation
+
+    calls = []
+
+    def follow(p, config, slopes, x0, stream=None):
+        calls.append((list(slopes), np.asarray(x0)))
+        rho = lambda s: 0.5 if s <= -0.27 + 1e-9 else 1.3  # noqa: E731
+        return [dict(slope_deg=s, converged=True, spectral_radius=rho(s), stability="NS") for s in slopes]
+
+    monkeypatch.setattr(continuation, "follow_gait", follow)
+    g = lambda s, r: dict(slope_deg=s, converged=True, spectral_radius=r, x=[s] * 10)  # noqa: E731
+    recs = [g(-0.35, 0.3), g(-0.3, 0.5), g(-0.25, 1.6), g(-0.2, 2.0)]
+    ref = front.refine_boundary(None, None, recs)
+    assert calls[0][0] == [-0.3, -0.29, -0.28, -0.27, -0.26, -0.25] and calls[0][1][0] == -0.3
+    assert (ref["stable_deg"], ref["unstable_deg"], ref["how"]) == (-0.27, -0.26, "NS")
+    assert front.refine_boundary(None, None, [g(-0.3, 0.5), g(-0.25, 0.6)]) is None  # stable throughout
+    assert front.refine_boundary(None, None, [g(-0.3, 1.5)]) is None  # never stable
 
 
 def _front():
     def pt(alpha, impact, bd):
-        row = _row((0.018, 0.019, 0.0077, 0.018), impact, 0.4, dict(slope_deg=bd, last_stable_deg=bd - 0.02))
+        row = _row((0.018, 0.019, 0.0077, 0.018), impact, 0.4, dict(slope_deg=None, last_stable_deg=bd))
+        row["refined"] = dict(stable_deg=bd, unstable_deg=bd + 0.01, how="NS")
         return front._point(row, 4.0) | {"alpha": alpha, "total_s": 10.0}
 
     return dict(
