@@ -18,13 +18,13 @@ compile 69 s instead of 88 s, run time 2.51 s vs 2.45 s, the same Jacobian to th
 concurrently on an intra-op thread pool as wide as the machine. The walker's operations are tiny (a
 6 x 6 mass matrix, 12 x 12 Newton matrices), so handing them between threads costs more than it
 saves: a single 75 s adaptive walk (the default walker at -1 deg) kept both cores of the 2-core
-machine busy and ran *slower*, 4.4 s (pin) and 7.7-7.9 s (four-bar) against 3.4 s and 4.3-5.9 s
-with one thread, at a third to a half of the CPU time, the same steps and states
-(benchmarks/README.md, "Threads"). Batched (``vmap``) programs ran on one thread either way, and a
-batch sharded over host devices still runs one device per core (each device has its own thread):
-16 walkers over 2 devices took 5.1 s with the pool and 5.3 s without. Compiles are unchanged (the
-pin periodic-gait solver: 33.7 and 34.6 s). Results agree to rounding (the pool's summation order
-differs).
+machine busy and ran *slower*, 4.91 s (pin) and 6.74 s (four-bar) against 3.03 s and 6.02 s with one
+thread, at a third and a half of the CPU time (``benchmarks/threads.py``, one run; benchmarks/README.md,
+"Threads"). Batched (``vmap``) programs ran on one thread either way, and a batch sharded over host
+devices still runs one device per core (each device has its own thread): 16 walkers over 2 devices
+took 6.00 s with the pool and 5.97 s without. Compiles are unchanged (the pin periodic-gait solver:
+33.7 and 34.6 s). The program XLA compiles depends on the thread count, so results agree to rounding
+(the four-bar walk's identically; the pin's 100 steps, which amplify rounding, end 0.18 mm apart).
 
 Each is left alone when the user set it (``XLA_FLAGS`` names the flag, ``PJRT_NPROC`` is set), and
 both when ``JAXWALK_KEEP_XLA_FLAGS`` is set.

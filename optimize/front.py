@@ -84,6 +84,12 @@ class FrontSettings:
             raise ValueError(f"front iters must be an integer >= 1, got {self.iters!r}")
         if isinstance(self.walk_steps, bool) or not isinstance(self.walk_steps, int) or self.walk_steps < 1:
             raise ValueError(f"front walk_steps must be an integer >= 1, got {self.walk_steps!r}")
+        if (
+            isinstance(self.lr, bool)
+            or not isinstance(self.lr, int | float)
+            or not (0 < self.lr < float("inf"))
+        ):
+            raise ValueError(f"front lr must be a positive number, got {self.lr!r}")
         if self.slopes_deg is not None and len(self.slopes_deg) < 1:
             raise ValueError("front slopes_deg must hold at least one slope")
 

@@ -128,6 +128,7 @@ def test_table_and_figure(tmp_path):
         (dict(iters=0), "iters"),
         (dict(walk_steps=2.5), "walk_steps"),
         (dict(slopes_deg=()), "slopes_deg"),
+        (dict(lr=0.0), "lr"),
     ],
 )
 def test_bad_settings_are_named(kw, match):
