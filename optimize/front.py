@@ -224,7 +224,6 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
     """
     import jax.numpy as jnp
 
-    from jaxwalk.cli_common import KNEECAP_LAWS
     from jaxwalk.params import WalkerConfig
     from jaxwalk.presets import default_params
     from jaxwalk.validate import validate
@@ -245,7 +244,7 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     base = default_params(float(settings.slope_deg), settings.param_set)
-    config = WalkerConfig(knee="fourbar", **KNEECAP_LAWS["paper"])
+    config = WalkerConfig(knee="fourbar")  # the default walker: the paper's kneecap law
     validate(base, config)
     par = make_parametrization(base)
     say = (lambda msg: print(f"[front] {msg}", file=stream, flush=True)) if stream else (lambda msg: None)
