@@ -1,9 +1,10 @@
 """optimize.front: the trade-off front's weightings, boundary, Pareto summary, table, figure and CLI.
 
 The fast tests use made-up verification rows. The end-to-end front (two weightings, two Adam
-iterations each, a two-slope verification) is ``slow``: on the 2-core CPU its compiles alone (the
-periodic-gait solver, the value-and-gradient program, the objective, the protocol walks) take ~5 of
-its ~10 min, which the CI budget (6 min for the whole suite) cannot hold.
+iterations each, a two-slope verification) is ``slow``: it compiles the periodic-gait solver, the
+objective, the value-and-gradient program and the protocol walks (on the 2-core CPU it took 7.1 min
+with most of them already in the compilation cache), which the CI budget (6 min for the whole suite)
+cannot hold.
 """
 
 import json
