@@ -177,3 +177,16 @@ def test_a_short_front_runs_end_to_end(tmp_path):
     impact_only, rho_only = f["points"]
     assert impact_only["impact"] < ti["impact"] and rho_only["rho"] < ti["rho"]
     assert np.isfinite(ti["impact"]) and ti["impact_rel"] == pytest.approx(1.0)
+
+
+def test_table_without_verification_has_no_boundary_columns_filled():
+    """``--no-verify``: Table I and the points carry only the objectives."""
+    f = dict(
+        settings=dict(slope_deg=-0.4),
+        table_i=dict(impact=4.0, rho=0.4),
+        points=[dict(alpha=0.0, impact=3.9, rho=0.41, impact_rel=0.975, total_s=5.0)],
+        summary=None,
+    )
+    lines = front.front_table(f).splitlines()
+    assert len(lines) == 4 and "| Table I | - | - | 4.0000 | 0.4000 | - |" in lines[2]
+    assert "3.9000 (-2.50 %)" in lines[3] and lines[3].count("| - |") >= 2
