@@ -9,7 +9,6 @@ of Table I and of the optimum), ``report.md`` (the comparison table) and ``conve
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -157,19 +156,9 @@ def run_from_settings(cfg: dict, stream=None) -> dict:
 
 
 def _write_result(out: Path, result: dict) -> None:
-    (out / "result.json").write_text(json.dumps(result, indent=1, default=_jsonable))
+    from optimize.report import write_json
 
-
-def _jsonable(v):
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, complex | np.complexfloating):
-        return [float(np.real(v)), float(np.imag(v))]
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    raise TypeError(f"not JSON serialisable: {type(v)}")
+    write_json(out / "result.json", result)
 
 
 def check_flags(args) -> None:

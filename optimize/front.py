@@ -28,7 +28,6 @@ compile of the largest program, and batching buys a single-core CPU little (docs
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import sys
 import time
@@ -272,7 +271,7 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
 
     def save():
         front["elapsed_s"] = time.perf_counter() - t0
-        (out / "front.json").write_text(json.dumps(front, indent=1, default=_jsonable))
+        report.write_json(out / "front.json", front)
 
     def verified(z, x, spec):
         row = report.verify(
@@ -324,16 +323,6 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
         plot_front(front, out / "front.png")
     say(f"done in {time.perf_counter() - t0:.0f} s: {out / 'front.md'}")
     return front
-
-
-def _jsonable(v):
-    if isinstance(v, np.ndarray | np.generic):
-        return v.tolist()
-    if hasattr(v, "__array__"):
-        return np.asarray(v).tolist()
-    if isinstance(v, complex):
-        return [v.real, v.imag]
-    raise TypeError(f"not JSON serialisable: {type(v).__name__}")
 
 
 def _f(v, fmt):

@@ -11,6 +11,7 @@ it loses stability. :func:`comparison_table` puts the two side by side (markdown
 
 from __future__ import annotations
 
+import json
 import math
 
 import jax
@@ -20,6 +21,7 @@ import numpy as np
 from jaxwalk import continuation
 from jaxwalk import step_map as sm
 from jaxwalk.gait import step_descriptors
+from jaxwalk.io import atomic
 from jaxwalk.params import WalkerConfig, WalkerParams
 from jaxwalk.simulate import make_state, simulate_adaptive
 from optimize.objectives import DesignFailure, ObjectiveSpec, evaluate, failure_message
@@ -162,6 +164,27 @@ def verify(
     else:
         out["walk"] = walk(gait.x, p, config, n_steps)
     return out
+
+
+def jsonable(v):
+    """``json.dumps``'s ``default``: arrays (NumPy or JAX) as lists, NumPy scalars as numbers, complex
+    numbers as ``[re, im]``."""
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, complex | np.complexfloating):
+        return [float(np.real(v)), float(np.imag(v))]
+    if isinstance(v, np.generic):
+        return v.item()
+    if hasattr(v, "__array__"):
+        return np.asarray(v).tolist()
+    raise TypeError(f"not JSON serialisable: {type(v).__name__}")
+
+
+def write_json(path, obj) -> None:
+    """``obj`` as indented JSON at ``path``, written atomically (:func:`jaxwalk.io.atomic`): a result
+    file rewritten as a run goes never holds half a write."""
+    with atomic(path) as tmp:
+        tmp.write_text(json.dumps(obj, indent=1, default=jsonable))
 
 
 def _fmt(v, fmt):
