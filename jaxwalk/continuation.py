@@ -38,7 +38,13 @@ WALK_OUT_DT = 0.01  # [s] output interval of the batched walks (enough to count 
 
 
 def follow_gait(
-    p: WalkerParams, config: WalkerConfig, slopes_deg, x0=None, stream=None, predictor: bool = True
+    p: WalkerParams,
+    config: WalkerConfig,
+    slopes_deg,
+    x0=None,
+    stream=None,
+    predictor: bool = True,
+    until=None,
 ) -> list[dict]:
     """Periodic gaits along ``slopes_deg`` (ordered as given), each solved from the previous ones.
 
@@ -50,6 +56,9 @@ def follow_gait(
         predictor: once two consecutive slopes have converged, guess the next gait on the secant
             through them (linear extrapolation in the slope), and fall back to the last gait itself if
             Newton does not converge from there; False: always start from the last converged gait.
+        until: a predicate on a slope's record (the dict below): the follow ends after the first
+            record for which it is true (e.g. the first slope without a stable gait), leaving the
+            remaining slopes unsolved and out of the list. None: every slope.
     Returns:
         one dict per slope: ``slope_deg``, ``converged``, ``residual``, ``spectral_radius``,
         ``multipliers`` (complex array), ``stability`` (text), ``period``, ``advance``, ``cot``,
@@ -101,6 +110,8 @@ def follow_gait(
                 file=stream,
                 flush=True,
             )
+        if until is not None and until(rec):
+            break
     return out
 
 

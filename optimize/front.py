@@ -27,6 +27,7 @@ compile of the largest program, and batching buys a single-core CPU little (docs
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import sys
@@ -111,7 +112,8 @@ def _stable(g: dict) -> bool:
 def refine_boundary(p, config, records: list[dict], step: float = REFINE_STEP_DEG) -> dict | None:
     """The stability boundary on a ``step`` grid: the gait followed from the last stable slope of the
     coarse continuation ``records`` (:func:`jaxwalk.continuation.follow_gait`'s, steep to flat) to the
-    first slope after it that is not stable.
+    first slope after it that is not stable: the bracket's inner slopes, in order, until the
+    first one without a stable gait (the bracket's ends are the coarse records' own).
 
     The spectral radius does not cross 1 smoothly here: on the designs seen it jumps from ~0.55 to
     ~1.25 between two slopes 0.01 deg apart, so an interpolated crossing is no better than the bracket.
@@ -119,7 +121,8 @@ def refine_boundary(p, config, records: list[dict], step: float = REFINE_STEP_DE
     Returns:
         None if the coarse records hold no stable slope followed by one that is not; else
         ``stable_deg`` (the shallowest stable slope on the fine grid), ``unstable_deg`` (the next),
-        ``how`` (the stability text there), ``step`` and ``rows`` (slope, converged, spectral radius).
+        ``how`` (the stability text there), ``step`` and ``rows`` (slope, converged, spectral radius
+        of the inner slopes solved).
     """
     from jaxwalk import continuation
 
@@ -132,9 +135,16 @@ def refine_boundary(p, config, records: list[dict], step: float = REFINE_STEP_DE
     if last is None or nxt is None:
         return None
     n = max(1, round((nxt["slope_deg"] - last["slope_deg"]) / step))
-    slopes = [round(last["slope_deg"] + k * step, 9) for k in range(n + 1)]
-    gaits = continuation.follow_gait(p, config, slopes, np.asarray(last["x"]), stream=False)
-    stable_deg, unstable = slopes[0], None
+    # the bracket's inner slopes only (its ends are solved already), up to the first not stable one
+    slopes = [round(last["slope_deg"] + k * step, 9) for k in range(1, n)]
+    gaits = (
+        continuation.follow_gait(
+            p, config, slopes, np.asarray(last["x"]), stream=False, until=lambda g: not _stable(g)
+        )
+        if slopes
+        else []
+    )
+    stable_deg, unstable = last["slope_deg"], nxt
     for g in gaits:
         if not _stable(g):
             unstable = g
@@ -142,8 +152,8 @@ def refine_boundary(p, config, records: list[dict], step: float = REFINE_STEP_DE
         stable_deg = g["slope_deg"]
     return dict(
         stable_deg=stable_deg,
-        unstable_deg=None if unstable is None else unstable["slope_deg"],
-        how="stable on the whole bracket" if unstable is None else unstable["stability"],
+        unstable_deg=unstable["slope_deg"],
+        how=unstable.get("stability", "not stable"),
         step=step,
         rows=[(g["slope_deg"], bool(g["converged"]), float(g["spectral_radius"])) for g in gaits],
     )
@@ -230,7 +240,9 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
     from optimize.loop import LoopSettings, run
     from optimize.objectives import (
         DesignFailure,
+        EvaluationCache,
         ObjectiveSpec,
+        combine,
         evaluate,
         failure_message,
         followed_guess,
@@ -273,13 +285,23 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
         front["elapsed_s"] = time.perf_counter() - t0
         report.write_json(out / "front.json", front)
 
+    cache = EvaluationCache()  # every weighting starts at Table I: their first evaluations coincide
+    rows: dict = {}  # verification rows by (design, gait): weightings that end on one design share it
+
     def verified(z, x, spec):
-        row = report.verify(
-            z, base, par, config, x, spec=spec, n_steps=settings.walk_steps, slopes_deg=slopes, stream=False
-        )
-        row["refined"] = refine_boundary(
-            par.params(jnp.asarray(z, jnp.float64), base), config, row["continuation"]
-        )
+        key = (np.asarray(z, np.float64).tobytes(), np.asarray(x, np.float64).tobytes())
+        if key in rows:
+            # the same design from the same gait: the same verification, its objective re-weighed
+            row = copy.deepcopy(rows[key])
+            j = combine(*(jnp.asarray(row[k]) for k in ("impact", "rho", "clearance_soft")), spec)[0]
+            row["objective"], row["shared"] = float(j), True
+        else:
+            kw = dict(spec=spec, n_steps=settings.walk_steps, slopes_deg=slopes, stream=False)
+            row = report.verify(z, base, par, config, x, **kw)
+            row["refined"] = refine_boundary(
+                par.params(jnp.asarray(z, jnp.float64), base), config, row["continuation"]
+            )
+            rows[key] = row
         return _point(row, impact0) | {"verification": row}
 
     if settings.verify:
@@ -294,7 +316,15 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
         loop = LoopSettings(learning_rate=settings.lr, max_iters=settings.iters, patience=settings.iters)
         try:
             res = run(
-                base, config, par, spec, x0, settings=loop, log_path=out / f"log_{k}.jsonl", stream=stream
+                base,
+                config,
+                par,
+                spec,
+                x0,
+                settings=loop,
+                log_path=out / f"log_{k}.jsonl",
+                stream=stream,
+                cache=cache,
             )
         except DesignFailure as err:
             front["points"].append(dict(alpha=alpha, failure=str(err)))
@@ -315,13 +345,17 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
                 pt["failure"] = f"verification: {err}"
         pt["total_s"] = time.perf_counter() - t1
         front["points"].append(pt)
+        front["evaluations"] = dict(solved=cache.misses, reused=cache.hits)
         save()
     front["summary"] = summary(front) if settings.verify else None
     save()
     (out / "front.md").write_text(front_table(front) + "\n")
     if settings.verify:
         plot_front(front, out / "front.png")
-    say(f"done in {time.perf_counter() - t0:.0f} s: {out / 'front.md'}")
+    say(
+        f"done in {time.perf_counter() - t0:.0f} s ({cache.misses} periodic-gait evaluations solved, "
+        f"{cache.hits} reused; {len(rows)} designs verified): {out / 'front.md'}"
+    )
     return front
 
 

@@ -26,7 +26,14 @@ import numpy as np
 import optax
 
 from jaxwalk.params import WalkerConfig, WalkerParams
-from optimize.objectives import DesignFailure, Evaluation, ObjectiveSpec, evaluate, failure_message
+from optimize.objectives import (
+    DesignFailure,
+    Evaluation,
+    EvaluationCache,
+    ObjectiveSpec,
+    evaluate,
+    failure_message,
+)
 from optimize.params import NAMES, Parametrization
 
 
@@ -135,6 +142,7 @@ def run(
     settings: LoopSettings | None = None,
     log_path: str | Path | None = None,
     stream=None,
+    cache: EvaluationCache | None = None,
 ) -> Result:
     """Minimise the combined objective over the design z with Adam.
 
@@ -146,6 +154,8 @@ def run(
         settings: :class:`LoopSettings`.
         log_path: JSON-lines log, one entry per evaluated design (overwritten).
         stream: progress output (default stderr; ``False`` for none).
+        cache: an :class:`optimize.objectives.EvaluationCache` shared with other runs (e.g. other
+            weightings from the same start): an evaluation already in it is reused, not re-solved.
     Returns:
         :class:`Result` with the best converged design.
     Raises:
@@ -177,11 +187,21 @@ def run(
         )
     try:
         for it in range(settings.max_iters):
-            ev = evaluate(z, x_guess, base, spec, par, config, grad=True, rho_grad=settings.rho_gradient)
+            ev = evaluate(
+                z, x_guess, base, spec, par, config, grad=True, rho_grad=settings.rho_gradient, cache=cache
+            )
             if failure_message(ev) is not None and best is not None and settings.predict:
                 # the IFT prediction can overshoot on a large step: retry from the last gait itself
                 ev = evaluate(
-                    z, best[2].gait.x, base, spec, par, config, grad=True, rho_grad=settings.rho_gradient
+                    z,
+                    best[2].gait.x,
+                    base,
+                    spec,
+                    par,
+                    config,
+                    grad=True,
+                    rho_grad=settings.rho_gradient,
+                    cache=cache,
                 )
             rec = record(it, z, ev, time.perf_counter() - start, lr)
             history.append(rec)

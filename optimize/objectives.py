@@ -364,12 +364,6 @@ def _evaluate(
         d_rho = (
             _rho_tangents(gait, z, base, par, dx, config, spec.rho_step) if rho_grad else jnp.zeros(N_DESIGN)
         )
-        # the combined objective is a scalar function of (impact, rho, clearance): chain rule by a jvp
-        d_obj = jax.vmap(
-            lambda a, b, c: jax.jvp(
-                lambda i, r, cl: combine(i, r, cl, spec)[0], (imp, rho, clear), (a, b, c)
-            )[1]
-        )(d_imp, d_rho, d_clear)
     else:
         # the Jacobian (and the multipliers) recomputed at the returned fixed point: Newton's own
         # last Jacobian sits at the iterate before its final update, up to ``tol`` away
@@ -378,27 +372,80 @@ def _evaluate(
         rho = gait.spectral_radius
         rec = sm.step_record(x, p, config, strike_samples=IMPACT_STEPS)
         (imp, imp_max), clear = impact_of_record(rec, p, spec), rec["clearance"]
-        d_imp = d_rho = d_clear = d_obj = jnp.full(N_DESIGN, jnp.nan)
+        d_imp = d_rho = d_clear = jnp.full(N_DESIGN, jnp.nan)
         dx = jnp.full((N_DESIGN, x.shape[0]), jnp.nan)
-    obj, penalty = combine(imp, rho, clear, spec)
-    ok = gait.converged & jnp.isfinite(obj) & jnp.isfinite(rho) & jnp.isfinite(clear)
-    return Evaluation(
-        objective=obj,
+    nan = jnp.asarray(jnp.nan)
+    ev = Evaluation(
+        objective=nan,
         impact=imp,
         impact_max=imp_max,
         rho=rho,
-        penalty=penalty,
+        penalty=nan,
         clearance=clear,
         gait=gait,
         links=par.links(z),
         theta_bt=p.theta_bt,
-        ok=ok,
-        grad=d_obj,
+        ok=jnp.asarray(False),
+        grad=jnp.full(N_DESIGN, jnp.nan),
         grad_impact=d_imp,
         grad_rho=d_rho,
         grad_clearance=d_clear,
         dx_dz=dx,
     )
+    return _weigh(ev, spec)
+
+
+def _weigh(ev: Evaluation, spec: ObjectiveSpec) -> Evaluation:
+    """``ev`` with the combined objective, its penalty, its gradient and ``ok`` under the weights of
+    ``spec``, from the parts (impact, rho, clearance and their gradients), which do not depend on
+    them."""
+    obj, penalty = combine(ev.impact, ev.rho, ev.clearance, spec)
+    # the combined objective is a scalar function of (impact, rho, clearance): chain rule by a jvp
+    d_obj = jax.vmap(
+        lambda a, b, c: jax.jvp(
+            lambda i, r, cl: combine(i, r, cl, spec)[0], (ev.impact, ev.rho, ev.clearance), (a, b, c)
+        )[1]
+    )(ev.grad_impact, ev.grad_rho, ev.grad_clearance)
+    ok = ev.gait.converged & jnp.isfinite(obj) & jnp.isfinite(ev.rho) & jnp.isfinite(ev.clearance)
+    return dataclasses.replace(ev, objective=obj, penalty=penalty, grad=d_obj, ok=ok)
+
+
+_weigh_jit = jax.jit(_weigh)
+
+
+class EvaluationCache:
+    """Evaluations kept by their inputs, reused exactly: the same design, gait guess, walker, grad
+    flags and the two settings that change the parts (``temperature``, ``rho_step``) give the same
+    periodic gait, impact, spectral radius, clearance and gradients, bit for bit, under any weights;
+    a hit only re-weighs them (:func:`combine`, microseconds instead of a periodic-gait solve).
+
+    Several weightings optimised from one start share their first evaluations (the trade-off front,
+    :mod:`optimize.front`: every weighting starts at Table I, and Adam's first step is the same for
+    all weightings whose gradient has the same signs). ``hits`` and ``misses`` count the lookups.
+    """
+
+    def __init__(self):
+        self._store: dict = {}
+        self.hits = 0
+        self.misses = 0
+
+    @staticmethod
+    def key(z, x0, base, spec, par, config, grad, rho_grad) -> tuple:
+        leaves = [np.asarray(v, np.float64).tobytes() for v in jax.tree_util.tree_leaves(base)]
+        return (
+            np.asarray(z, np.float64).tobytes(),
+            np.asarray(x0, np.float64).tobytes(),
+            tuple(leaves),
+            float(spec.temperature),
+            float(spec.rho_step),
+            par,
+            config,
+            bool(grad),
+            bool(rho_grad),
+        )
+
+    def __len__(self):
+        return len(self._store)
 
 
 @functools.cache
@@ -416,6 +463,7 @@ def evaluate(
     *,
     grad: bool,
     rho_grad: bool = True,
+    cache: EvaluationCache | None = None,
 ) -> Evaluation:
     """Evaluate design ``z`` on the periodic gait nearest ``x0`` (jitted, cached per par/config/grad).
 
@@ -427,12 +475,23 @@ def evaluate(
         rho_grad: include the spectral radius' gradient (16 first-order tangents: central
             differences of J v, see :func:`_rho_tangents`); False treats rho as constant in the
             gradient (impact-only gradient; the objective's value still includes rho and the penalty).
+        cache: an :class:`EvaluationCache` to look the inputs up in (and store the result in); a hit
+            is re-weighed under ``spec``, not re-solved.
     Returns:
         :class:`Evaluation` (nothing raises: check ``ok``; :func:`check` turns it into a message).
     """
-    return _jitted(par, config, grad, rho_grad and grad)(
+    rho_grad = rho_grad and grad
+    key = None if cache is None else cache.key(z, x0, base, spec, par, config, grad, rho_grad)
+    if cache is not None and key in cache._store:
+        cache.hits += 1
+        return _weigh_jit(cache._store[key], spec)
+    ev = _jitted(par, config, grad, rho_grad)(
         jnp.asarray(z, jnp.float64), jnp.asarray(x0, jnp.float64), base, spec
     )
+    if cache is not None:
+        cache.misses += 1
+        cache._store[key] = ev
+    return ev
 
 
 class DesignFailure(RuntimeError):

@@ -179,3 +179,38 @@ def test_protocol_starts_from_the_previous_converged_gait():
     assert [float(x[0]) for x in protocol_starts(gaits)] == [1.0, 1.0, 1.0, 3.0]
     with pytest.raises(ValueError, match="first slope"):
         protocol_starts([dict(converged=False, x=np.array([np.nan]))])
+
+
+def test_follow_gait_until_ends_after_the_first_record_it_holds_for(monkeypatch):
+    """``until`` stops the follow after the record it first holds for: the later slopes are not
+    solved (a stand-in solver whose gait loses stability at -0.28 deg counts the solves)."""
+    import numpy as np
+
+    from jaxwalk import continuation as c
+    from jaxwalk import periodic
+    from jaxwalk.params import WalkerConfig
+    from jaxwalk.presets import default_params
+
+    solved = []
+
+    class Gait:
+        def __init__(self, slope_deg):
+            self.converged, self.residual = np.bool_(True), 1e-13
+            self.spectral_radius = 0.5 if slope_deg < -0.285 else 1.3
+            self.multipliers = np.array([self.spectral_radius + 0j])
+            self.period = self.advance = self.cot = 0.1
+            self.x = np.full(10, slope_deg)
+
+        def stability(self):
+            return "stable" if self.spectral_radius < 1 else "unstable"
+
+    def solve(q, config, x):
+        solved.append(round(math.degrees(float(q.slope)), 6))
+        return Gait(solved[-1])
+
+    monkeypatch.setattr(periodic, "solve", solve)
+    p, cfg = default_params(-0.3), WalkerConfig(knee="pin")
+    slopes = [-0.3, -0.29, -0.28, -0.27, -0.26]
+    recs = c.follow_gait(p, cfg, slopes, np.zeros(10), stream=False, until=lambda r: r["spectral_radius"] > 1)
+    assert [r["slope_deg"] for r in recs] == [-0.3, -0.29, -0.28] and solved == [-0.3, -0.29, -0.28]
+    assert len(c.follow_gait(p, cfg, slopes, np.zeros(10), stream=False)) == 5  # no until: every slope

@@ -64,17 +64,29 @@ def test_refine_boundary_brackets_the_loss_on_the_fine_grid(monkeypatch):
 
     calls = []
 
-    def follow(p, config, slopes, x0, stream=None):
+    def follow(p, config, slopes, x0, stream=None, until=None):
         calls.append((list(slopes), np.asarray(x0)))
         rho = lambda s: 0.5 if s <= -0.27 + 1e-9 else 1.3  # noqa: E731
-        return [dict(slope_deg=s, converged=True, spectral_radius=rho(s), stability="NS") for s in slopes]
+        out = []
+        for s in slopes:
+            out.append(dict(slope_deg=s, converged=True, spectral_radius=rho(s), stability="NS"))
+            if until(out[-1]):
+                break
+        return out
 
     monkeypatch.setattr(continuation, "follow_gait", follow)
     g = lambda s, r: dict(slope_deg=s, converged=True, spectral_radius=r, x=[s] * 10)  # noqa: E731
     recs = [g(-0.35, 0.3), g(-0.3, 0.5), g(-0.25, 1.6), g(-0.2, 2.0)]
     ref = front.refine_boundary(None, None, recs)
-    assert calls[0][0] == [-0.3, -0.29, -0.28, -0.27, -0.26, -0.25] and calls[0][1][0] == -0.3
+    # the inner slopes of the bracket (-0.3, -0.25), from -0.3's gait; the follow stops at -0.26
+    assert calls[0][0] == [-0.29, -0.28, -0.27, -0.26] and calls[0][1][0] == -0.3
     assert (ref["stable_deg"], ref["unstable_deg"], ref["how"]) == (-0.27, -0.26, "NS")
+    assert [r[0] for r in ref["rows"]] == [-0.29, -0.28, -0.27, -0.26]
+    # stable on every inner slope: the bracket's unstable end is the coarse record itself
+    coarse = dict(g(-0.26, 1.6), stability="coarse")
+    ref = front.refine_boundary(None, None, [g(-0.3, 0.5), g(-0.28, 0.5), coarse])
+    assert calls[-1][0] == [-0.27]
+    assert (ref["stable_deg"], ref["unstable_deg"], ref["how"]) == (-0.27, -0.26, "coarse")
     assert front.refine_boundary(None, None, [g(-0.3, 0.5), g(-0.25, 0.6)]) is None  # stable throughout
     assert front.refine_boundary(None, None, [g(-0.3, 1.5)]) is None  # never stable
 
@@ -190,3 +202,53 @@ def test_table_without_verification_has_no_boundary_columns_filled():
     lines = front.front_table(f).splitlines()
     assert len(lines) == 4 and "| Table I | - | - | 4.0000 | 0.4000 | - |" in lines[2]
     assert "3.9000 (-2.50 %)" in lines[3] and lines[3].count("| - |") >= 2
+
+
+def test_run_front_shares_evaluations_and_verifies_each_design_once(monkeypatch, tmp_path):
+    """The front's bookkeeping on stand-ins for the gait solver, the Adam run and the verification:
+    all weightings get the one evaluation cache; two weightings that end on the same design and gait
+    share one verification, their objectives re-weighed; every point, the counts and the files are
+    written."""
+    import types
+
+    import jax.numpy as jnp
+
+    from optimize import loop, objectives, report
+
+    x0 = np.linspace(0.0, 0.9, 10)
+    gait = types.SimpleNamespace(x=jnp.asarray(x0), spectral_radius=jnp.asarray(0.4))
+    ev0 = types.SimpleNamespace(ok=jnp.asarray(True), impact=jnp.asarray(4.0), gait=gait)
+    monkeypatch.setattr(objectives, "followed_guess", lambda *a, **k: x0)
+    monkeypatch.setattr(objectives, "evaluate", lambda *a, **k: ev0)
+    caches, verified = [], []
+    ends = {0.0: [0.3, 0.3, 0.3, 0.3], 0.5: [-0.25] * 4, 1.0: [-0.25] * 4}
+
+    def run(base, config, par, spec, x, *, settings, log_path, stream, cache):
+        caches.append(cache)
+        alpha = float(spec.w_efficiency) * 0.4
+        log_path.write_text("{}\n")
+        ev = types.SimpleNamespace(impact=jnp.asarray(4.0 - alpha), gait=gait)
+        return loop.Result(np.asarray(ends[round(alpha, 6)]), ev, [{}], "budget", 1.0)
+
+    def verify(z, base, par, config, x, *, spec, n_steps, slopes_deg, stream):
+        verified.append(np.asarray(z).tolist())
+        loss = dict(last_stable_deg=-0.3, how="NS")
+        row = _row((0.018, 0.019, 0.0077, 0.018), 4.0 + float(np.sum(z)), 0.4, loss)
+        return row | dict(clearance_soft=1e-3, continuation=[], objective=-1.0)
+
+    monkeypatch.setattr(loop, "run", run)
+    monkeypatch.setattr(report, "verify", verify)
+    monkeypatch.setattr(front, "refine_boundary", lambda *a: None)
+    s = front.FrontSettings(alphas=(0.0, 0.5, 1.0), iters=2, slopes_deg=(-0.4, -0.35), walk_steps=3)
+    f = front.run_front(s, tmp_path, stream=False)
+    assert len(caches) == 3 and caches[0] is caches[1] is caches[2]
+    assert verified == [[0.0] * 4, [0.3] * 4, [-0.25] * 4]  # Table I, alpha 0, alpha 0.5 (1 shares)
+    p05, p1 = f["points"][1], f["points"][2]
+    assert p1["verification"].get("shared") and not p05["verification"].get("shared")
+    assert p1["b_mm"] == p05["b_mm"] and p1["impact"] == p05["impact"]
+    # alpha 1: the objective of the shared row re-weighed, rho / rho_TI = 1 (Table I's 0.4)
+    assert p1["verification"]["objective"] == pytest.approx(1.0)
+    assert f["evaluations"] == dict(solved=0, reused=0)
+    saved = json.loads((tmp_path / "front.json").read_text())
+    assert len(saved["points"]) == 3
+    assert (tmp_path / "front.md").exists() and (tmp_path / "front.png").exists()

@@ -19,7 +19,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from optimize import cli, loop
+from jaxwalk.params import WalkerConfig
+from jaxwalk.periodic import PeriodicGait
+from jaxwalk.presets import default_params
+from optimize import cli, loop, objectives
 from optimize.objectives import (
     DesignFailure,
     Evaluation,
@@ -172,6 +175,82 @@ def _fake_evaluation(z, ok=True):
         grad_clearance=jnp.zeros(4),
         dx_dz=jnp.zeros((4, 10)),
     )
+
+
+def _parts_evaluation(z, x0, spec):
+    """A stand-in for the jitted evaluation: parts that depend on z, x0 and the temperature only,
+    weighed under ``spec`` as the real one is."""
+    z, x0 = jnp.asarray(z, jnp.float64), jnp.asarray(x0, jnp.float64)
+    gait = PeriodicGait(
+        x=x0 + 0.01 * jnp.sum(z),
+        residual=jnp.asarray(1e-13),
+        converged=jnp.asarray(True),
+        multipliers=jnp.zeros(10, jnp.complex128),
+        period=jnp.asarray(0.7),
+        dissipated=jnp.asarray(0.1),
+        advance=jnp.asarray(0.3),
+        cot=jnp.asarray(0.017),
+        jacobian=jnp.zeros((10, 10)),
+    )
+    ev = Evaluation(
+        objective=jnp.asarray(jnp.nan),
+        impact=4.0 + jnp.sum(z**2) + spec.temperature,
+        impact_max=jnp.asarray(4.0),
+        rho=0.4 + 0.1 * z[0],
+        penalty=jnp.asarray(jnp.nan),
+        clearance=jnp.asarray(1e-3),
+        gait=gait,
+        links=jnp.asarray([0.018, 0.019, 0.008, 0.018]),
+        theta_bt=jnp.asarray(1.3),
+        ok=jnp.asarray(False),
+        grad=jnp.full(4, jnp.nan),
+        grad_impact=2 * z,
+        grad_rho=jnp.asarray([0.1, 0.0, 0.0, 0.0]),
+        grad_clearance=jnp.zeros(4),
+        dx_dz=jnp.zeros((4, 10)),
+    )
+    return objectives._weigh(ev, spec)
+
+
+def test_evaluation_cache_reuses_the_parts_and_reweighs_them(monkeypatch):
+    """A hit (same z, guess, walker, flags, temperature and rho_step) is not re-solved and carries
+    the objective and gradient of its own weights; anything that changes the parts is a miss."""
+    calls = []
+
+    def jitted(par, config, grad, rho_grad):
+        def f(z, x0, base, spec):
+            calls.append(np.asarray(z))
+            return _parts_evaluation(z, x0, spec)
+
+        return f
+
+    monkeypatch.setattr(objectives, "_jitted", jitted)
+    base = default_params(-0.4)
+    cache = objectives.EvaluationCache()
+    a = ObjectiveSpec.make(w_impact=1.0, w_efficiency=0.0)
+    b = ObjectiveSpec.make(w_impact=0.25, w_efficiency=2.0, w_clearance=0.0)
+    z, x0 = np.array([0.1, -0.2, 0.3, 0.0]), np.zeros(10)
+    args = (base, None, WalkerConfig(knee="fourbar"))
+    ev_a = objectives.evaluate(z, x0, base, a, *args[1:], grad=True, cache=cache)
+    ev_b = objectives.evaluate(z, x0, base, b, *args[1:], grad=True, cache=cache)
+    assert (len(calls), cache.hits, cache.misses) == (1, 1, 1)
+    direct = _parts_evaluation(z, x0, b)
+    for field in ("objective", "penalty", "grad", "impact", "rho", "ok"):
+        np.testing.assert_array_equal(getattr(ev_b, field), getattr(direct, field), err_msg=field)
+    assert float(ev_b.objective) != float(ev_a.objective)
+    np.testing.assert_allclose(ev_b.grad, 0.25 * 2 * z + 2.0 * np.array([0.1, 0, 0, 0]), rtol=1e-15)
+    misses = [
+        (z + 1e-12, x0, a, True),  # another design
+        (z, x0 + 1e-12, a, True),  # another guess
+        (z, x0, ObjectiveSpec.make(temperature=0.04), True),  # another smooth peak
+        (z, x0, ObjectiveSpec.make(rho_step=2e-4), True),  # another rho gradient step
+        (z, x0, a, False),  # no gradient
+    ]
+    for zz, xx, spec, grad in misses:
+        objectives.evaluate(zz, xx, base, spec, *args[1:], grad=grad, cache=cache)
+    assert (len(calls), cache.hits, len(cache)) == (6, 1, 6)
+    objectives.evaluate(z, x0, base.replace(slope=-0.01), a, *args[1:], grad=True, cache=cache)
+    assert len(calls) == 7  # another walker
 
 
 def test_loop_descends_logs_and_stops_early(monkeypatch, tmp_path):
