@@ -20,6 +20,11 @@ periodic gait, refined to 0.01 deg between the continuation's last stable slope 
 (:func:`refine_boundary`; COT = sin of it). :func:`summary` says which points beat Table I on both
 axes.
 
+Work shared between the weightings: one :class:`optimize.objectives.EvaluationCache` holds every
+evaluation (all weightings start at Table I, and Adam's first step, ``-lr * sign(grad)``, is the same
+for all weightings whose gradient has the same signs), and a design reached by several weightings
+(within ``SAME_DESIGN_TOL``, with its gait) is verified once.
+
 The weightings run one after the other, not ``vmap``-ed: a batch of Newton solves runs in lockstep
 (its slowest member's iteration count), a batched value-and-gradient program would be a second
 compile of the largest program, and batching buys a single-core CPU little (docs/performance.md).
@@ -38,6 +43,12 @@ import numpy as np
 
 #: [deg] grid of the refined stability boundary (:func:`refine_boundary`)
 REFINE_STEP_DEG = 0.01
+#: designs (and their gaits) closer than this in every coordinate are verified once. Adam's first step
+#: is ``-lr * g / (|g| + 1e-8)`` per coordinate, so weightings whose gradients share their signs reach
+#: the same design to ~1e-7 (measured: the three of the default front with alpha >= 0.714 ended within
+#: 4.1e-8 of each other, their gaits within 5e-11, the links within 1 nm); the verification's results
+#: move by far less than they are reported to (its boundaries are on a 0.01 deg grid)
+SAME_DESIGN_TOL = 1e-6
 #: weightings of the default front: 8 points from impact only to spectral radius only
 DEFAULT_ALPHAS = tuple(float(a) for a in np.linspace(0.0, 1.0, 8))
 
@@ -157,6 +168,12 @@ def refine_boundary(p, config, records: list[dict], step: float = REFINE_STEP_DE
         step=step,
         rows=[(g["slope_deg"], bool(g["converged"]), float(g["spectral_radius"])) for g in gaits],
     )
+
+
+def same_design(z, x, z2, x2, tol: float = SAME_DESIGN_TOL) -> bool:
+    """Whether designs ``z`` and ``z2`` with gaits ``x`` and ``x2`` are one design for the
+    verification: every coordinate within ``tol`` (design units and the section state's units)."""
+    return bool(np.max(np.abs(np.asarray(z) - z2)) <= tol and np.max(np.abs(np.asarray(x) - x2)) <= tol)
 
 
 def boundary(row: dict) -> dict:
@@ -286,13 +303,14 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
         report.write_json(out / "front.json", front)
 
     cache = EvaluationCache()  # every weighting starts at Table I: their first evaluations coincide
-    rows: dict = {}  # verification rows by (design, gait): weightings that end on one design share it
+    rows: list = []  # (z, x, row) of the verified designs: weightings that end on one design share it
 
     def verified(z, x, spec):
-        key = (np.asarray(z, np.float64).tobytes(), np.asarray(x, np.float64).tobytes())
-        if key in rows:
-            # the same design from the same gait: the same verification, its objective re-weighed
-            row = copy.deepcopy(rows[key])
+        z, x = np.asarray(z, np.float64), np.asarray(x, np.float64)
+        same = [r for zz, xx, r in rows if same_design(z, x, zz, xx)]
+        if same:
+            # the same design and gait: its verification, the objective re-weighed
+            row = copy.deepcopy(same[0])
             j = combine(*(jnp.asarray(row[k]) for k in ("impact", "rho", "clearance_soft")), spec)[0]
             row["objective"], row["shared"] = float(j), True
         else:
@@ -301,7 +319,7 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
             row["refined"] = refine_boundary(
                 par.params(jnp.asarray(z, jnp.float64), base), config, row["continuation"]
             )
-            rows[key] = row
+            rows.append((z, x, row))
         return _point(row, impact0) | {"verification": row}
 
     if settings.verify:

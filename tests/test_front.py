@@ -221,7 +221,8 @@ def test_run_front_shares_evaluations_and_verifies_each_design_once(monkeypatch,
     monkeypatch.setattr(objectives, "followed_guess", lambda *a, **k: x0)
     monkeypatch.setattr(objectives, "evaluate", lambda *a, **k: ev0)
     caches, verified = [], []
-    ends = {0.0: [0.3, 0.3, 0.3, 0.3], 0.5: [-0.25] * 4, 1.0: [-0.25] * 4}
+    # alpha 1 ends 1e-9 from alpha 0.5 (Adam's eps does that): one design; alpha 0.25 2e-6 away: not
+    ends = {0.0: [0.3] * 4, 0.25: [-0.25 + 2e-6] * 4, 0.5: [-0.25] * 4, 1.0: [-0.25 + 1e-9] * 4}
 
     def run(base, config, par, spec, x, *, settings, log_path, stream, cache):
         caches.append(cache)
@@ -239,16 +240,18 @@ def test_run_front_shares_evaluations_and_verifies_each_design_once(monkeypatch,
     monkeypatch.setattr(loop, "run", run)
     monkeypatch.setattr(report, "verify", verify)
     monkeypatch.setattr(front, "refine_boundary", lambda *a: None)
-    s = front.FrontSettings(alphas=(0.0, 0.5, 1.0), iters=2, slopes_deg=(-0.4, -0.35), walk_steps=3)
+    alphas = (0.0, 0.25, 0.5, 1.0)
+    s = front.FrontSettings(alphas=alphas, iters=2, slopes_deg=(-0.4, -0.35), walk_steps=3)
     f = front.run_front(s, tmp_path, stream=False)
-    assert len(caches) == 3 and caches[0] is caches[1] is caches[2]
-    assert verified == [[0.0] * 4, [0.3] * 4, [-0.25] * 4]  # Table I, alpha 0, alpha 0.5 (1 shares)
-    p05, p1 = f["points"][1], f["points"][2]
+    assert len(caches) == 4 and all(c is caches[0] for c in caches)
+    # Table I, alphas 0, 0.25 and 0.5; alpha 1 shares alpha 0.5's
+    assert verified == [[0.0] * 4, [0.3] * 4, [-0.25 + 2e-6] * 4, [-0.25] * 4]
+    p05, p1 = f["points"][2], f["points"][3]
     assert p1["verification"].get("shared") and not p05["verification"].get("shared")
     assert p1["b_mm"] == p05["b_mm"] and p1["impact"] == p05["impact"]
     # alpha 1: the objective of the shared row re-weighed, rho / rho_TI = 1 (Table I's 0.4)
     assert p1["verification"]["objective"] == pytest.approx(1.0)
     assert f["evaluations"] == dict(solved=0, reused=0)
     saved = json.loads((tmp_path / "front.json").read_text())
-    assert len(saved["points"]) == 3
+    assert len(saved["points"]) == 4
     assert (tmp_path / "front.md").exists() and (tmp_path / "front.png").exists()
