@@ -2,9 +2,9 @@
 
 1. **Gradient vs objective.** :func:`optimize.objectives.evaluate` at a design one typical Adam step
    away from Table I (z = ``STEP_Z`` on every coordinate), warm-started from Table I's periodic gait,
-   with ``grad=False`` (the objective: Newton on the four-bar step map, impact window, spectral
-   radius, swing-foot clearance) and ``grad=True`` (the same plus the IFT gradient: 4 tangents
-   through one step map, the impact window's and the clearance's jvps and the spectral radius' 16
+   with ``grad=False`` (the objective: the gait solver's Newton on the four-bar step map, impact
+   window, spectral radius, swing-foot clearance) and ``grad=True`` (the same plus the IFT gradient:
+   4 tangents through one step map, the impact window's and the clearance's jvps and the spectral radius' 16
    first-order tangents). Compile time separately (first
    call), then the median of ``--repeats`` runs after ``block_until_ready``; the figure is the ratio
    (target <= 3).

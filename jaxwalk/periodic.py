@@ -134,6 +134,12 @@ def _jitted(config: WalkerConfig, iters: int, tol: float):
     return jax.jit(lambda x0, p: periodic_gait(x0, p, config, iters=iters, tol=tol))
 
 
+def jitted_solver(config: WalkerConfig, iters: int = ITERS, tol: float = TOL):
+    """The compiled ``(x0, p) -> periodic_gait(x0, p, config)`` that :func:`solve` runs (cached per
+    config, iters and tol; no validation, no guess: for callers that share its compilation)."""
+    return _jitted(config, iters, float(tol))
+
+
 @functools.cache
 def jitted_step_record(config: WalkerConfig):
     """``jax.jit`` of :func:`jaxwalk.step_map.step_record` for ``config`` (cached per config)."""

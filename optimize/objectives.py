@@ -347,6 +347,8 @@ def _newton_with_tangents(x0, p: WalkerParams, dps, config: WalkerConfig, spec: 
 def _evaluate(
     z, x0, base, spec, par: Parametrization, config: WalkerConfig, grad: bool, rho_grad: bool = True
 ):
+    """The evaluation of design ``z``; with ``grad`` False, ``x0`` is the design's solved
+    :class:`PeriodicGait` (:func:`evaluate` solves it with the gait solver's own compiled program)."""
     p = par.params(z, base)
     if grad:
         # Newton whose every iteration is the 14-tangent pass (:func:`_newton_with_tangents`): J,
@@ -365,9 +367,9 @@ def _evaluate(
             _rho_tangents(gait, z, base, par, dx, config, spec.rho_step) if rho_grad else jnp.zeros(N_DESIGN)
         )
     else:
-        # the Jacobian (and the multipliers) recomputed at the returned fixed point: Newton's own
-        # last Jacobian sits at the iterate before its final update, up to ``tol`` away
-        gait = periodic_gait(x0, p, config, differentiable_multipliers=True)
+        # the multipliers are Newton's, from the Jacobian at its converged iterate (within the solve's
+        # tolerance, 1e-11, of the returned fixed point, which the final update polishes)
+        gait = x0
         x = jax.lax.stop_gradient(gait.x)
         rho = gait.spectral_radius
         rec = sm.step_record(x, p, config, strike_samples=IMPACT_STEPS)
@@ -449,6 +451,11 @@ class EvaluationCache:
 
 
 @functools.cache
+def _jitted_params(par: Parametrization):
+    return jax.jit(par.params)
+
+
+@functools.cache
 def _jitted(par: Parametrization, config: WalkerConfig, grad: bool, rho_grad: bool):
     return jax.jit(lambda z, x0, base, spec: _evaluate(z, x0, base, spec, par, config, grad, rho_grad))
 
@@ -485,9 +492,15 @@ def evaluate(
     if cache is not None and key in cache._store:
         cache.hits += 1
         return _weigh_jit(cache._store[key], spec)
-    ev = _jitted(par, config, grad, rho_grad)(
-        jnp.asarray(z, jnp.float64), jnp.asarray(x0, jnp.float64), base, spec
-    )
+    z, x0 = jnp.asarray(z, jnp.float64), jnp.asarray(x0, jnp.float64)
+    if grad:
+        ev = _jitted(par, config, True, rho_grad)(z, x0, base, spec)
+    else:
+        # the gait from the solver the continuation and the guesses compile anyway (one program
+        # fewer: a separate Newton and Jacobian pass here took 2.2 of 7.0 min of a short front's
+        # compiles), then the step record and the objectives at it
+        gait = periodic.jitted_solver(config)(x0, _jitted_params(par)(z, base))
+        ev = _jitted(par, config, False, False)(z, gait, base, spec)
     if cache is not None:
         cache.misses += 1
         cache._store[key] = ev

@@ -218,13 +218,16 @@ def test_evaluation_cache_reuses_the_parts_and_reweighs_them(monkeypatch):
     calls = []
 
     def jitted(par, config, grad, rho_grad):
-        def f(z, x0, base, spec):
+        def f(z, x0, base, spec):  # without grad, x0 is the solved gait
             calls.append(np.asarray(z))
-            return _parts_evaluation(z, x0, spec)
+            return _parts_evaluation(z, x0 if grad else x0.x, spec)
 
         return f
 
+    solver = lambda config: lambda x0, p: types.SimpleNamespace(x=x0)  # noqa: E731
     monkeypatch.setattr(objectives, "_jitted", jitted)
+    monkeypatch.setattr(objectives, "_jitted_params", lambda par: lambda z, base: None)
+    monkeypatch.setattr(objectives.periodic, "jitted_solver", solver)
     base = default_params(-0.4)
     cache = objectives.EvaluationCache()
     a = ObjectiveSpec.make(w_impact=1.0, w_efficiency=0.0)
