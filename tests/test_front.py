@@ -2,9 +2,9 @@
 
 The fast tests use made-up verification rows. The end-to-end front (two weightings, two Adam
 iterations each, a two-slope verification) is ``slow``: it compiles the periodic-gait solver, the
-objective, the value-and-gradient program and the protocol walks (on the 2-core CPU it took 7.1 min
-with most of them already in the compilation cache), which the CI budget (6 min for the whole suite)
-cannot hold.
+objective, the value-and-gradient program and the protocol walks (on the 2-core CPU the same front
+as a command took 5.6 min on a cold compilation cache, 4.4 min of it compiling: docs/testing.md),
+which the CI budget (6 min for the whole suite) cannot hold.
 """
 
 import json
