@@ -21,9 +21,8 @@ periodic gait, refined to 0.01 deg between the continuation's last stable slope 
 axes.
 
 Work shared between the weightings: one :class:`optimize.objectives.EvaluationCache` holds every
-evaluation (all weightings start at Table I, and Adam's first step, ``-lr * sign(grad)``, is the same
-for all weightings whose gradient has the same signs), and a design reached by several weightings
-(within ``SAME_DESIGN_TOL``, with its gait) is verified once.
+evaluation (all weightings start at Table I, so that one is solved once), and a design reached by
+several weightings (within ``SAME_DESIGN_TOL``, with its gait) is verified once.
 
 The weightings run one after the other, not ``vmap``-ed: a batch of Newton solves runs in lockstep
 (its slowest member's iteration count), a batched value-and-gradient program would be a second

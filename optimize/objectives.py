@@ -421,9 +421,10 @@ class EvaluationCache:
     periodic gait, impact, spectral radius, clearance and gradients, bit for bit, under any weights;
     a hit only re-weighs them (:func:`combine`, microseconds instead of a periodic-gait solve).
 
-    Several weightings optimised from one start share their first evaluations (the trade-off front,
-    :mod:`optimize.front`: every weighting starts at Table I, and Adam's first step is the same for
-    all weightings whose gradient has the same signs). ``hits`` and ``misses`` count the lookups.
+    Several weightings optimised from one start share their first evaluation (the trade-off front,
+    :mod:`optimize.front`: every weighting starts at Table I). Their later iterates are not shared:
+    Adam's step ``-lr g / (|g| + 1e-8)`` leaves weightings whose gradients have the same signs ~1e-8
+    apart, and the keys are exact. ``hits`` and ``misses`` count the lookups.
     """
 
     def __init__(self):
