@@ -147,12 +147,8 @@ def refine_boundary(p, config, records: list[dict], step: float = REFINE_STEP_DE
     n = max(1, round((nxt["slope_deg"] - last["slope_deg"]) / step))
     # the bracket's inner slopes only (its ends are solved already), up to the first not stable one
     slopes = [round(last["slope_deg"] + k * step, 9) for k in range(1, n)]
-    gaits = (
-        continuation.follow_gait(
-            p, config, slopes, np.asarray(last["x"]), stream=False, until=lambda g: not _stable(g)
-        )
-        if slopes
-        else []
+    gaits = continuation.follow_gait(
+        p, config, slopes, np.asarray(last["x"]), stream=False, until=lambda g: not _stable(g)
     )
     stable_deg, unstable = last["slope_deg"], nxt
     for g in gaits:

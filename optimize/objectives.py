@@ -447,6 +447,17 @@ class EvaluationCache:
             bool(rho_grad),
         )
 
+    def get(self, key):
+        """The stored evaluation of ``key`` (counted as a hit), or None."""
+        ev = self._store.get(key)
+        self.hits += ev is not None
+        return ev
+
+    def put(self, key, ev) -> None:
+        """Store a freshly solved evaluation (counted as a miss)."""
+        self.misses += 1
+        self._store[key] = ev
+
     def __len__(self):
         return len(self._store)
 
@@ -490,9 +501,9 @@ def evaluate(
     """
     rho_grad = rho_grad and grad
     key = None if cache is None else cache.key(z, x0, base, spec, par, config, grad, rho_grad)
-    if cache is not None and key in cache._store:
-        cache.hits += 1
-        return _weigh_jit(cache._store[key], spec)
+    hit = None if cache is None else cache.get(key)
+    if hit is not None:
+        return _weigh_jit(hit, spec)
     z, x0 = jnp.asarray(z, jnp.float64), jnp.asarray(x0, jnp.float64)
     if grad:
         ev = _jitted(par, config, True, rho_grad)(z, x0, base, spec)
@@ -503,8 +514,7 @@ def evaluate(
         gait = periodic.jitted_solver(config)(x0, _jitted_params(par)(z, base))
         ev = _jitted(par, config, False, False)(z, gait, base, spec)
     if cache is not None:
-        cache.misses += 1
-        cache._store[key] = ev
+        cache.put(key, ev)
     return ev
 
 
