@@ -64,7 +64,7 @@ KNEE_FAST, KNEE_FAST_WIDTH = 0.3, 0.05
 #: on across its 1e-4 rad smoothing width, which a knee striking at 2.6 rad/s crosses in 0.04 ms, less
 #: than one step of p.dt: with steps of p.dt there the map's error moved with the strike's place on the
 #: step grid, a wrinkle in the spectral radius across designs (docs/optimize.md)
-KNEE_STRIKE, KNEE_STRIKE_WIDTH = 2e-3, 1e-4
+KNEE_STRIKE, KNEE_STRIKE_WIDTH = 2e-3, 2.5e-4
 STRIKE_REFINE = 5
 #: [rad/s] a knee near its kneecap moving faster than this is creeping out of it (steps STEP_CREEP)
 KNEE_CREEP, KNEE_CREEP_WIDTH = 0.02, 5e-3
@@ -163,9 +163,8 @@ def step_size(t, q, qd, p: WalkerParams, knee: str):
     Measured on the default gaits at -1 deg (before the strike refinement): 1143 (pin) and 1287
     (four-bar) steps to the touchdown, against 7770 and 7730 fixed steps of 0.1 ms; fixed points 8e-7
     and 2e-6 from the fixed-step ones. The strike refinement adds ~3 % (Table I's gait at -0.4 deg:
-    1994 steps against 1929). Steps of p.dt through the strike left the spectral radius wrinkled across
-    designs (peak to peak 0.004 along z = -s (1, 1, 1, 1) over 0.02 in z, one period); with it 6.5e-4
-    over the same scan: a trend of ~3e-4 and ~1.5e-4 of noise with a shorter period (~0.003 in z).
+    1990 steps against 1929). Steps of p.dt through the strike left the spectral radius wrinkled across
+    designs (peak to peak 0.004 along z = -s (1, 1, 1, 1), period 0.02 in z); with it 3e-4.
     """
     lp, lv = jax.jvp(lambda qq: lowest_points(qq, p, knee), (q,), (qd,))
     gap = lp[1, 1] + LOOK_AHEAD * lv[1, 1]

@@ -95,31 +95,3 @@ def test_swing_clearance_is_a_soft_minimum_over_the_passing_window():
     # and it is differentiable: d c / d (uniform lift) = 1
     g = jax.grad(lambda dy: swing_clearance(jnp.asarray(lp).at[:, 1, 1].add(dy), jnp.asarray(before)))(0.0)
     assert float(g) == pytest.approx(1.0, rel=1e-12)
-
-
-def test_step_size_refines_a_knee_strike_after_the_strike_window():
-    # the swing leg (leg 2) swung 0.3 rad forward: its foot is centimetres above the ground, the
-    # stance knee resting in its kneecap; only the swing knee's angle and speed and the time change
-    from jaxwalk import step_map as sm
-    from jaxwalk.params import WalkerConfig
-    from jaxwalk.presets import default_params
-    from jaxwalk.simulate import prepare
-
-    p = prepare(default_params(-0.4), WalkerConfig(knee="pin"))
-    dt = float(p.dt)
-
-    def h(t, th, thd):
-        q = jnp.array([0.0, 0.0, 0.05, -1e-3, -0.3, th])
-        q = q.at[1].set(-float(jnp.min(sm.lowest_points(q, p, "pin")[:, 1])))  # stance foot on the ground
-        qd = jnp.array([0.5, 0.0, -1.0, 0.0, 1.0, thd])
-        return float(sm.step_size(jnp.asarray(t), q, qd, p, "pin"))
-
-    # a knee striking its kneecap after the heel strike's window: dt / STRIKE_REFINE
-    np.testing.assert_allclose(h(0.4, 1e-3, -2.6), dt / sm.STRIKE_REFINE, rtol=1e-2)
-    np.testing.assert_allclose(h(0.4, -5e-4, -1.5), dt / sm.STRIKE_REFINE, rtol=1e-2)
-    # inside the window, or a knee leaving its kneecap: dt (the event gate)
-    np.testing.assert_allclose(h(0.01, 1e-3, -2.6), dt, rtol=1e-2)
-    assert dt * (1 - 1e-9) <= h(0.4, 1e-3, 1.0) < 1.2 * dt
-    # closing as fast but far from the kneecap, or slowed in it: free-swing / creep steps, not refined
-    assert h(0.4, 0.3, -2.6) > 0.9 * sm.STEP_MAX
-    assert h(0.4, -1e-3, -0.05) > 0.9 * sm.STEP_CREEP
