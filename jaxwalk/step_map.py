@@ -20,11 +20,10 @@ The map integrates with steps whose size is a smooth function of the time and th
 :func:`jaxwalk.simulate.simulate_state_steps`), so it is a smooth function of ``x`` and of the
 parameters (an error-controlled step sequence would make it piecewise smooth and cap Newton's residual
 near the tolerance), while its steps follow the motion: ``p.dt`` (0.1 ms) where a foot meets or leaves
-the ground or a knee unlocks, ``p.dt / STRIKE_REFINE`` (20 us) while a knee strikes its kneecap,
-``STEP_CREEP`` (0.5 ms) while a knee creeps out of its kneecap, up to ``STEP_MAX`` (2 ms) in free
-swing. It stops integrating at the next touchdown, locates it between two samples by Newton on a
-Hermite interpolant of the samples (:func:`_hermite`: C1 when the touchdown moves to the next
-sample), and relabels the legs.
+the ground or a knee strikes or unlocks, ``STEP_CREEP`` (0.5 ms) while a knee creeps out of its
+kneecap, up to ``STEP_MAX`` (2 ms) in free swing. It stops integrating at the
+next touchdown, locates it between two samples by Newton on a Hermite interpolant of the samples
+(:func:`_hermite`: C1 when the touchdown moves to the next sample), and relabels the legs.
 """
 
 from __future__ import annotations
@@ -59,13 +58,6 @@ KNEE_NEAR, KNEE_WIDTH = 3e-2, 5e-3
 #: [rad/s] a knee near its kneecap moving faster than this is striking or unlocking (steps p.dt), and
 #: the gate's width
 KNEE_FAST, KNEE_FAST_WIDTH = 0.3, 0.05
-#: [rad] a knee closing on its kneecap faster than KNEE_FAST within this angle of it is striking (after
-#: IMPACT_WINDOW): steps of p.dt / STRIKE_REFINE, and the gate's width. The kneecap's damping switches
-#: on across its 1e-4 rad smoothing width, which a knee striking at 2.6 rad/s crosses in 0.04 ms, less
-#: than one step of p.dt: with steps of p.dt there the map's error moved with the strike's place on the
-#: step grid, a wrinkle in the spectral radius across designs (docs/optimize.md)
-KNEE_STRIKE, KNEE_STRIKE_WIDTH = 2e-3, 2.5e-4
-STRIKE_REFINE = 5
 #: [rad/s] a knee near its kneecap moving faster than this is creeping out of it (steps STEP_CREEP)
 KNEE_CREEP, KNEE_CREEP_WIDTH = 0.02, 5e-3
 STEP_CREEP = 5e-4  # [s]
@@ -152,19 +144,14 @@ def step_size(t, q, qd, p: WalkerParams, knee: str):
     ``LOOK_AHEAD`` ahead is below ``GAP_NEAR`` (the touchdown; a low mid-swing clearance), and while a
     knee near its kneecap (predicted angle below ``KNEE_NEAR``) moves faster than ``KNEE_FAST`` (a knee
     strike or unlock); the creep gate while such a knee moves faster than ``KNEE_CREEP`` (a locked
-    knee is slower). After the strike window, steps are ``p.dt / STRIKE_REFINE`` (20 us) while a
-    knee closes on its kneecap faster than ``KNEE_FAST`` within ``KNEE_STRIKE`` of it (a knee strike:
-    from 0.8 ms before the kneecap engages until the knee has slowed in it, ~60 more steps per strike).
+    knee is slower).
 
     Smooth in (t, q, qd) and the parameters, so the map stays smooth. Through an event the gates are
     saturated (``h - p.dt`` ~1e-6 of ``STEP_MAX``), so the map's derivative carries almost no term
     from the step sizes' dependence on the state: a step size that varied during events (e.g. with a
     knee's angle on the kneecap's 1e-4 rad smoothing width) moved the map's spectral radius by 3 %.
-    Measured on the default gaits at -1 deg (before the strike refinement): 1143 (pin) and 1287
-    (four-bar) steps to the touchdown, against 7770 and 7730 fixed steps of 0.1 ms; fixed points 8e-7
-    and 2e-6 from the fixed-step ones. The strike refinement adds ~3 % (Table I's gait at -0.4 deg:
-    1990 steps against 1929). Steps of p.dt through the strike left the spectral radius wrinkled across
-    designs (peak to peak 0.004 along z = -s (1, 1, 1, 1), period 0.02 in z); with it 3e-4.
+    Measured on the default gaits at -1 deg: 1143 (pin) and 1287 (four-bar) steps to the touchdown,
+    against 7770 and 7730 fixed steps of 0.1 ms; fixed points 8e-7 and 2e-6 from the fixed-step ones.
     """
     lp, lv = jax.jvp(lambda qq: lowest_points(qq, p, knee), (q,), (qd,))
     gap = lp[1, 1] + LOOK_AHEAD * lv[1, 1]
@@ -176,11 +163,7 @@ def step_size(t, q, qd, p: WalkerParams, knee: str):
     creep = jax.nn.sigmoid((speed - KNEE_CREEP) / KNEE_CREEP_WIDTH)
     quiet = quiet * jnp.prod(1.0 - near * fast)
     calm = jnp.prod(1.0 - near * creep)
-    h = p.dt + (STEP_CREEP - p.dt) * quiet + (STEP_MAX - STEP_CREEP) * quiet * calm
-    closing = jax.nn.sigmoid((-thd - KNEE_FAST) / KNEE_FAST_WIDTH)
-    at_cap = jax.nn.sigmoid((KNEE_STRIKE - th) / KNEE_STRIKE_WIDTH)
-    striking = (1.0 - jnp.prod(1.0 - closing * at_cap)) * jax.nn.sigmoid((t - IMPACT_WINDOW) / IMPACT_RAMP)
-    return h + (p.dt / STRIKE_REFINE - h) * striking
+    return p.dt + (STEP_CREEP - p.dt) * quiet + (STEP_MAX - STEP_CREEP) * quiet * calm
 
 
 def section_state(traj, i, foot: int):
