@@ -77,8 +77,10 @@ from jaxwalk.periodic import PeriodicGait, periodic_gait
 from optimize.params import N_DESIGN, Parametrization
 
 IMPACT_STEPS = 500  # the impact window after the touchdown section, in steps of p.dt (50 ms at dt = 1e-4)
-# [z units] central-difference step of J v in rho's gradient. Measured on Table I: the gradient at
-# 1e-4 and at 3e-5 agree to 1.6e-6 of |grad rho|, at 1e-5 they differ by 6e-6 (round-off: ~1e-11 / h)
+# [z units] central-difference step of J v in rho's gradient. Measured on Table I at -1 deg (the
+# push-only walker of tests/test_optimize.py): the gradient at 1e-4 and at 3e-5 differ by 4.7e-3 of
+# |grad rho|, as central differences of re-solved gaits at those steps do (the radius is curved on
+# this scale: the step map's discretisation); at equal steps the two agree to 6e-7
 RHO_STEP = 1e-4
 
 

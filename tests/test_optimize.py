@@ -46,8 +46,11 @@ FD_STEP = 1e-5
 # With the touchdown velocities from the cubic Hermite of (v, a) (jaxwalk.step_map._hermite) rho moves
 # by ~5e-12 when x* moves by 1e-14 (before, with the quintic's derivative: ~5e-8, and this check
 # reached 3.3e-3 only), i.e. ~5e-12 / h of noise in a difference quotient: 6e-7 of |d rho / dz| =
-# 0.09 at h = 1e-4, where the truncation error is smaller still (1e-4 and 2e-4 agree to 1.4e-6).
-# Measured on Table I: the gradient (RHO_STEP = 1e-4) vs central differences at 1e-4: <= 3.6e-7.
+# 0.09 at h = 1e-4. The check compares equal steps: the radius is curved on this scale (the step
+# map's discretisation), so difference quotients at other steps differ by more than the tolerance.
+# Measured on Table I (2026-12-20, the push-only walker below): d rho / dz_2 by the gradient at
+# RHO_STEP = 1e-4 and by central differences at 1e-4 agree to 6e-7 (-0.107086); central differences
+# at 3e-5 / 2e-4 give -0.106584 / -0.108807 (4.7e-3 / 1.6e-2 away).
 RHO_FD_STEP = 1e-4
 RHO_RTOL = GRAD_RTOL
 
