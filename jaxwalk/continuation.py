@@ -68,7 +68,8 @@ def follow_gait(
     stream = sys.stderr if stream is None else stream
     x = periodic.gait_guess(p.replace(slope=math.radians(slopes_deg[0])), config) if x0 is None else x0
     out = []
-    start = time.perf_counter()
+    start = _clock()
+    done_at = []  # perf_counter() after each slope
     run = []  # (slope, x) of the gaits converged on consecutive slopes since the last failure
     for k, s in enumerate(slopes_deg):
         q = p.replace(slope=math.radians(float(s)))
@@ -97,8 +98,8 @@ def follow_gait(
             run.append((float(s), rec["x"]))
         else:
             run = []
+        done_at.append(_clock())
         if stream:
-            el = time.perf_counter() - start
             # an unconverged solve's multipliers and COT belong to no gait: not printed as if they did
             what = (
                 f"converged, |lambda|max {rec['spectral_radius']:.4f}, COT {rec['cot']:.5f}"
@@ -106,13 +107,32 @@ def follow_gait(
                 else f"NOT converged (residual {rec['residual']:.1e})"
             )
             print(
-                f"[{config.knee} gait {k + 1}/{len(slopes_deg)}] slope {s:+.3f} deg: {what} ({el:.0f} s)",
+                f"[{config.knee} gait {k + 1}/{len(slopes_deg)}] slope {s:+.3f} deg: {what} "
+                f"({_pace(start, done_at, len(slopes_deg))})",
                 file=stream,
                 flush=True,
             )
         if until is not None and until(rec):
             break
     return out
+
+
+_clock = time.perf_counter  # the progress lines' clock
+
+
+def _pace(start: float, done_at: list, n: int) -> str:
+    """Progress text after ``len(done_at)`` of ``n`` slopes: elapsed time, seconds per gait and an ETA.
+
+    The first slope includes the solver's compilation, so the rate and the ETA come from the later
+    slopes once there are any (an ``until`` may end the follow before the ETA is reached).
+    """
+    k, el = len(done_at), done_at[-1] - start
+    if k == n:
+        return f"{el:.0f} s, done"
+    if k == 1:
+        return f"{el:.0f} s, ETA ? (the first gait includes the compilation)"
+    per = (done_at[-1] - done_at[0]) / (k - 1)
+    return f"{el:.0f} s, {per:.1f} s per gait, ETA {per * (n - k):.0f} s"
 
 
 @functools.cache

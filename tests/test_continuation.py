@@ -214,3 +214,38 @@ def test_follow_gait_until_ends_after_the_first_record_it_holds_for(monkeypatch)
     recs = c.follow_gait(p, cfg, slopes, np.zeros(10), stream=False, until=lambda r: r["spectral_radius"] > 1)
     assert [r["slope_deg"] for r in recs] == [-0.3, -0.29, -0.28] and solved == [-0.3, -0.29, -0.28]
     assert len(c.follow_gait(p, cfg, slopes, np.zeros(10), stream=False)) == 5  # no until: every slope
+
+
+def test_follow_gait_progress_lines_give_the_pace_and_an_eta_after_the_compiling_slope(monkeypatch):
+    """The first line waits for the compilation; the later ones give seconds per gait from the slopes
+    after the first and the ETA of the rest; the last says done (a stand-in solver, a fake clock)."""
+    import io
+
+    import numpy as np
+
+    from jaxwalk import continuation as c
+    from jaxwalk import periodic
+    from jaxwalk.params import WalkerConfig
+    from jaxwalk.presets import default_params
+
+    class Gait:
+        converged, residual, spectral_radius = np.bool_(True), 1e-13, 0.5
+        multipliers = np.array([0.5 + 0j])
+        period = advance = cot = 0.1
+        x = np.zeros(10)
+
+        def stability(self):
+            return "stable"
+
+    clock = iter([0.0, 50.0, 52.0, 54.0, 56.0])  # start; the first slope compiles (50 s), then 2 s each
+    monkeypatch.setattr(c, "_clock", lambda: next(clock))
+    monkeypatch.setattr(periodic, "solve", lambda q, config, x: Gait())
+    out = io.StringIO()
+    slopes = [-0.3, -0.29, -0.28, -0.27]
+    c.follow_gait(default_params(-0.3), WalkerConfig(knee="pin"), slopes, np.zeros(10), out)
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 4
+    assert lines[0].endswith("(50 s, ETA ? (the first gait includes the compilation))"), lines[0]
+    assert lines[1].endswith("(52 s, 2.0 s per gait, ETA 4 s)"), lines[1]
+    assert lines[2].endswith("(54 s, 2.0 s per gait, ETA 2 s)"), lines[2]
+    assert lines[3].endswith("(56 s, done)"), lines[3]
