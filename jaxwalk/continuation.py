@@ -69,7 +69,7 @@ def follow_gait(
     x = periodic.gait_guess(p.replace(slope=math.radians(slopes_deg[0])), config) if x0 is None else x0
     out = []
     start = _clock()
-    done_at = []  # perf_counter() after each slope
+    done_at = []  # _clock() after each slope
     run = []  # (slope, x) of the gaits converged on consecutive slopes since the last failure
     for k, s in enumerate(slopes_deg):
         q = p.replace(slope=math.radians(float(s)))

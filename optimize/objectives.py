@@ -78,7 +78,7 @@ from optimize.params import N_DESIGN, Parametrization
 
 IMPACT_STEPS = 500  # the impact window after the touchdown section, in steps of p.dt (50 ms at dt = 1e-4)
 # [z units] central-difference step of J v in rho's gradient. Measured on Table I at -1 deg (the
-# push-only walker of tests/test_optimize.py): the gradient at 1e-4 and at 3e-5 differ by 4.7e-3 of
+# push-only walker of tests/test_optimize.py): the gradient at 1e-4 and at 3e-5 differ by 4.6e-3 of
 # |grad rho|, as central differences of re-solved gaits at those steps do (the radius is curved on
 # this scale: the step map's discretisation); at equal steps the two agree to 6e-7
 RHO_STEP = 1e-4
