@@ -167,7 +167,7 @@ def solve(
     """
     validate(p, config)
     x0 = gait_guess(p, config, refine) if x0 is None else jnp.asarray(x0, jnp.float64)
-    return _jitted(config, iters, float(tol))(x0, p)
+    return jitted_solver(config, iters, tol)(x0, p)
 
 
 def gait_guess(p: WalkerParams, config: WalkerConfig, refine: int = REFINE_STEPS) -> np.ndarray:

@@ -302,10 +302,10 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
 
     def verified(z, x, spec):
         z, x = np.asarray(z, np.float64), np.asarray(x, np.float64)
-        same = [r for zz, xx, r in rows if same_design(z, x, zz, xx)]
-        if same:
+        same = next((r for zz, xx, r in rows if same_design(z, x, zz, xx)), None)
+        if same is not None:
             # the same design and gait: its verification, the objective re-weighed
-            row = copy.deepcopy(same[0])
+            row = copy.deepcopy(same)
             j = combine(*(jnp.asarray(row[k]) for k in ("impact", "rho", "clearance_soft")), spec)[0]
             row["objective"], row["shared"] = float(j), True
         else:
