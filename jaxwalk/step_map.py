@@ -16,12 +16,14 @@ Reduced state on the section, legs relabelled so that leg 1 is the one touching 
 x_h is removed (translation invariance: leg 1 touches down at x = 0) and y_h follows from the section
 constraint (leg 1's lowest point at the section height), so no trivial Floquet multiplier remains.
 
-The map integrates with steps whose size is a smooth function of the time and the state (:func:`step_size`,
-:func:`jaxwalk.simulate.simulate_state_steps`), so it is a smooth function of ``x`` and of the
-parameters (an error-controlled step sequence would make it piecewise smooth and cap Newton's residual
-near the tolerance), while its steps follow the motion: ``p.dt`` (0.1 ms) where a foot meets or leaves
-the ground or a knee strikes or unlocks, ``STEP_CREEP`` (0.5 ms) while a knee creeps out of its
-kneecap, up to ``STEP_MAX`` (2 ms) in free swing. It stops integrating at the
+The map integrates with steps whose size is a function of the time and the state (:func:`step_size`,
+:func:`jaxwalk.simulate.simulate_state_steps`), smooth but for the landing on a knee strike's level
+(:func:`align_strike`, where the step sequences on either side of a switch join), so the map is a
+smooth function of ``x`` and of the parameters (an error-controlled step sequence would make it
+piecewise smooth and cap Newton's residual near the tolerance), while its steps follow the motion:
+``p.dt`` (0.1 ms) where a foot meets or leaves the ground or a knee strikes or unlocks, a knee strike's
+steps starting on a level just above its kneecap, ``STEP_CREEP`` (0.5 ms) while a knee creeps out of
+its kneecap, up to ``STEP_MAX`` (2 ms) in free swing. It stops integrating at the
 next touchdown, locates it between two samples by Newton on a Hermite interpolant of the samples
 (:func:`_hermite`: C1 when the touchdown moves to the next sample), and relabels the legs.
 """
@@ -61,6 +63,11 @@ KNEE_FAST, KNEE_FAST_WIDTH = 0.3, 0.05
 #: [rad/s] a knee near its kneecap moving faster than this is creeping out of it (steps STEP_CREEP)
 KNEE_CREEP, KNEE_CREEP_WIDTH = 0.02, 5e-3
 STEP_CREEP = 5e-4  # [s]
+#: a knee closing on its kneecap faster than KNEE_FAST lands a step on the level ALIGN_WIDTHS kneecap
+#: smoothing widths (``p.knee_width``) above it (:func:`align_strike`), aiming this fraction of a
+#: ``p.dt``-long step short (the linear prediction's error is ~1e-3 of such a step); it is landed when
+#: the predicted time to it is below ALIGN_DONE [s]
+ALIGN_WIDTHS, ALIGN_SHORT, ALIGN_DONE = 15.0, 0.02, 1e-9
 T_MIN = 0.3  # [s] the swing foot leaves the ground and flexes first: ignore earlier crossings
 EVENT_NEWTON = 8  # Newton iterations on the time within the sample interval locating the touchdown
 SECTION_WIDTHS = 20.0  # section height in ground-smoothing widths (the force scales as exp(-1.5 y / w))
@@ -146,7 +153,8 @@ def step_size(t, q, qd, p: WalkerParams, knee: str):
     strike or unlock); the creep gate while such a knee moves faster than ``KNEE_CREEP`` (a locked
     knee is slower).
 
-    Smooth in (t, q, qd) and the parameters, so the map stays smooth. Through an event the gates are
+    Smooth in (t, q, qd) and the parameters (then shortened by :func:`align_strike` so that a knee
+    strike's steps start on a fixed level), so the map stays smooth. Through an event the gates are
     saturated (``h - p.dt`` ~1e-6 of ``STEP_MAX``), so the map's derivative carries almost no term
     from the step sizes' dependence on the state: a step size that varied during events (e.g. with a
     knee's angle on the kneecap's 1e-4 rad smoothing width) moved the map's spectral radius by 3 %.
@@ -163,7 +171,40 @@ def step_size(t, q, qd, p: WalkerParams, knee: str):
     creep = jax.nn.sigmoid((speed - KNEE_CREEP) / KNEE_CREEP_WIDTH)
     quiet = quiet * jnp.prod(1.0 - near * fast)
     calm = jnp.prod(1.0 - near * creep)
-    return p.dt + (STEP_CREEP - p.dt) * quiet + (STEP_MAX - STEP_CREEP) * quiet * calm
+    h = p.dt + (STEP_CREEP - p.dt) * quiet + (STEP_MAX - STEP_CREEP) * quiet * calm
+    return align_strike(h, th, thd, p)
+
+
+def align_strike(h, th, thd, p: WalkerParams):
+    """Step ``h`` [s] shortened so that a knee strike's steps have a fixed phase to its kneecap.
+
+    A knee closing on its kneecap (``theta_k' < -KNEE_FAST``) at ``theta_k`` above the level
+    ``theta_a = ALIGN_WIDTHS * p.knee_width`` (15 widths, 1.5e-3 rad: the kneecap's force there is
+    e^-15 of its engaged value) takes at most the predicted time to reach that level,
+    ``s = (theta_k - theta_a) / -theta_k'``, less ``ALIGN_SHORT * s^2 / p.dt`` (aiming short, so that
+    the linear prediction does not step past the level: its error is ~0.5 |theta_k''| s^2 /
+    |theta_k'|); the next steps' predictions converge on the level quadratically (~2 extra steps per
+    strike), and once it is less than ``ALIGN_DONE`` (1e-9 s) away the step is ``s + h``, i.e. the
+    steps through the strike start on the level: ``t_a + h, t_a + 2 h, ...``.
+
+    *Why*: the kneecap engages across its 1e-4 rad width in 0.02-0.04 ms, shorter than the 0.1 ms
+    steps through it, so the step map's discretisation error there depends on where the steps fall
+    against the engagement. With steps of a smooth size only, that phase rotates with the design and
+    the map's spectral radius carried a wrinkle of period ~0.02 in the link lengths' log (peak to peak
+    4e-3 at -0.4 deg); a finer grid shrinks the wrinkle but not its slope. Landing on the level
+    locks the phase: what the steps see then depends on the knee's speed at the strike, a smooth
+    function of the design. The rules switch where their steps join (a step of length s reaches the
+    level, one of ``s + h`` from it ends where the level's first step ends), so the map stays
+    continuous; its steps before the level are in free motion, where their placement costs only the
+    free motion's small discretisation error.
+    """
+    theta_a = ALIGN_WIDTHS * p.knee_width
+    closing = (thd < -KNEE_FAST) & (th > theta_a)
+    # finite stand-ins off the closing branch: an inf there makes its tangents NaN (inf * 0)
+    s = jnp.where(closing, (th - theta_a) / jnp.where(closing, -thd, 1.0), 1.0)
+    aim = s * (1.0 - ALIGN_SHORT * jnp.minimum(s / p.dt, 1.0))
+    h_k = jnp.where(s < ALIGN_DONE, s + h, jnp.minimum(h, aim))
+    return jnp.where(jnp.any(closing), jnp.min(jnp.where(closing, h_k, 1.0)), h)
 
 
 def section_state(traj, i, foot: int):

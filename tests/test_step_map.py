@@ -95,3 +95,54 @@ def test_swing_clearance_is_a_soft_minimum_over_the_passing_window():
     # and it is differentiable: d c / d (uniform lift) = 1
     g = jax.grad(lambda dy: swing_clearance(jnp.asarray(lp).at[:, 1, 1].add(dy), jnp.asarray(before)))(0.0)
     assert float(g) == pytest.approx(1.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("accel", [-300.0, 0.0, 300.0])  # [rad/s^2] the knee speeding up or slowing
+def test_align_strike_starts_the_strike_steps_on_the_level_whatever_their_phase(accel):
+    """A knee closing at 3 rad/s: whatever the steps' phase before (12 starting angles), the step
+    sequence of :func:`jaxwalk.step_map.align_strike` reaches the level ``ALIGN_WIDTHS`` widths
+    above the kneecap without stepping past it, within 3 extra steps, and the steps from it on fall on
+    ``t_a + k h`` (to 1e-12 s), so what the strike's steps see does not depend on that phase."""
+    from jaxwalk.presets import default_params
+    from jaxwalk.step_map import ALIGN_WIDTHS, align_strike
+
+    p = default_params(-1.0)
+    h = float(p.dt)
+    level = ALIGN_WIDTHS * float(p.knee_width)
+    v = 3.0
+
+    def knee(t):  # swing knee closing; the stance knee rests in its kneecap
+        th = level + 0.01 - v * t - 0.5 * accel * t * t
+        return jnp.array([th, -1e-4]), jnp.array([-v - accel * t, 0.0])
+
+    t_a = (-v + np.sqrt(v * v + 2 * accel * 0.01)) / accel if accel else 0.01 / v
+    for phase in np.linspace(0.0, h, 12, endpoint=False):
+        t, times = -phase, []
+        while t < t_a + 3 * h:
+            th, thd = knee(t)
+            t = t + float(align_strike(jnp.asarray(h), th, thd, p))
+            times.append(t)
+        times = np.array(times)
+        before, after = times[times < t_a - 1e-13], times[times >= t_a - 1e-13]
+        n_regular = int(np.ceil((t_a + phase) / h))  # steps of h alone up to the level
+        assert len(before) <= n_regular + 3, (phase, len(before), n_regular)
+        k = np.round((after - t_a) / h)  # the step landing on the level may end 1e-14 s either side
+        assert k[0] in (0.0, 1.0) and np.all(np.diff(k) == 1.0), (phase, after - t_a)
+        np.testing.assert_allclose(after - t_a, h * k, atol=1e-12)
+
+
+def test_align_strike_leaves_other_steps_alone():
+    """Knees opening, slow, or already past the level keep the step they were given."""
+    from jaxwalk.presets import default_params
+    from jaxwalk.step_map import ALIGN_WIDTHS, STEP_MAX, align_strike
+
+    p = default_params(-1.0)
+    level = ALIGN_WIDTHS * float(p.knee_width)
+    for th, thd in (
+        ([0.01, -1e-4], [3.0, 0.0]),  # opening
+        ([0.01, -1e-4], [-0.1, 0.0]),  # closing slower than KNEE_FAST
+        ([0.5 * level, -1e-4], [-3.0, 0.0]),  # past the level: in the strike
+        ([0.2, -1e-4], [-3.0, 0.0]),  # far: 66 ms from the level
+    ):
+        got = float(align_strike(jnp.asarray(STEP_MAX), jnp.array(th), jnp.array(thd), p))
+        assert got == STEP_MAX, (th, thd, got)
