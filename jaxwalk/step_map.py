@@ -45,7 +45,7 @@ N_REDUCED = 10
 # within one integration step (with 10 steps per sample and a Radau event step the map jumped by that
 # step's local error whenever the touchdown moved into the next sample: central differences of the
 # period in the slope were 4e-3 off the implicit derivative at h = 1e-4 rad).
-N_STEPS = 4000  # integration steps (samples) at most; the default gaits at -1 deg take 1143 (pin) and 1287
+N_STEPS = 4000  # integration steps (samples) at most; the default gaits at -1 deg take 1146 (pin) and 1288
 FIXED_STEPS = 12000  # fixed steps of p.dt covering T_MAX (the reference, ``graded=False``)
 T_MAX = 1.2  # [s] no touchdown by then: none found (default steps take 0.72-0.78 s)
 STEP_MAX = 2e-3  # [s] longest integration step (free swing)
@@ -158,8 +158,9 @@ def step_size(t, q, qd, p: WalkerParams, knee: str):
     saturated (``h - p.dt`` ~1e-6 of ``STEP_MAX``), so the map's derivative carries almost no term
     from the step sizes' dependence on the state: a step size that varied during events (e.g. with a
     knee's angle on the kneecap's 1e-4 rad smoothing width) moved the map's spectral radius by 3 %.
-    Measured on the default gaits at -1 deg: 1143 (pin) and 1287 (four-bar) steps to the touchdown,
-    against 7770 and 7730 fixed steps of 0.1 ms; fixed points 8e-7 and 2e-6 from the fixed-step ones.
+    Measured on the default gaits at -1 deg (``benchmarks/step_map.py``): 1146 (pin) and 1288
+    (four-bar) steps to the touchdown, against 7768 and 7730 fixed steps of 0.1 ms, which move the
+    graded map's fixed points by 2.1e-6 and 5.4e-7 in one step.
     """
     lp, lv = jax.jvp(lambda qq: lowest_points(qq, p, knee), (q,), (qd,))
     gap = lp[1, 1] + LOOK_AHEAD * lv[1, 1]
