@@ -28,6 +28,9 @@ PLASTIC_C = 1000.0
 PLASTIC_KS = (1e7, 1e8, 1e9, 1e10)
 #: delays after the heel strike at which the post-impact force is read [s]
 DELAYS = (1e-3, 2e-3, 3e-3, 5e-3, 10e-3)
+#: delay after the heel strike of the rigid-comparable force [s]: the earliest of ``DELAYS`` at which both
+#: knees' plastic stiff-limit forces change by < 5 % over the last decade (``jaxwalk reproduce``)
+RIGID_DELAY = 2e-3
 #: Newton iterations of the stiff-limit walks (at the default 6, the first heel strike at 1e9-1e10 is
 #: flagged as not converged; 10 give the same forces to 0.4 % at 1 ms and identical ones from 2 ms on)
 STIFF_NEWTON_ITERS = 10
@@ -176,3 +179,76 @@ def rigid_limit(
     out["default_restitution"] = hc_restitution(out["default_c"] * v0) if np.isfinite(v0) else np.nan
     out["wall_s"] = time.perf_counter() - start
     return out
+
+
+def gait_rigid_force(
+    p,
+    config,
+    x,
+    period,
+    *,
+    k_ground: float = PLASTIC_KS[-1],
+    c_ground: float = PLASTIC_C,
+    delays=DELAYS,
+    t_mid: float = 0.3,
+    out_dt: float = 2e-5,
+) -> dict:
+    """The rigid-comparable heel-strike force of a periodic gait (host side; not differentiable).
+
+    From the gait's touchdown-section state ``x`` (:mod:`jaxwalk.step_map`'s reduced state, e.g.
+    ``periodic_gait(...).x``), the walker of ``p`` is walked ``t_mid`` into the step (leg 1 the only
+    stance foot), its stance foot is set at the stiff contact's static penetration (``initial_state``
+    adjusts y_h alone: the compliant contact's penetration would be a ~1e3x overload there), and it is
+    walked on the plastic stiff contact (``k_ground``, ``c_ground``) to ``max(delays) + 20 ms`` past the
+    gait's ``period``; :func:`post_impact_force` reads the force after the heel strike nearest to the
+    period (the next touchdown). The gait is the compliant walker's, so this is
+    the force a plastic stiff contact gives *that* gait's heel strike (its approach speed, 0.21-0.23 m/s
+    at -0.4 deg, depends on the contact by < 1 %: :func:`rigid_limit`'s walks at -1 deg).
+
+    Args:
+        p: parameters of the walker whose gait ``x`` is.
+        config: its static configuration (``knee`` selects the knee; Newton iterations are raised to
+            ``STIFF_NEWTON_ITERS``).
+        x: (10,) section state of the periodic gait.
+        period: its period [s] (section to section).
+    Returns:
+        ``force`` (len(delays),) [N] after the heel strike, ``delays``, ``v0`` [m/s] the heel's approach
+        speed, ``k_ground``, ``c_ground``, ``status`` (the plastic walk's status summary).
+    Raises:
+        ValueError: ``x`` is not a finite (10,) state, ``period`` not above ``t_mid``, or the plastic
+            walk has no heel strike within 50 ms of the period (a fall; the message carries the walk's
+            status).
+    """
+    from jaxwalk.initial import initial_state
+    from jaxwalk.simulate import make_state, simulate, status_summary
+    from jaxwalk.step_map import N_REDUCED, full_state
+
+    x = np.asarray(x, dtype=float)
+    if x.shape != (N_REDUCED,) or not np.all(np.isfinite(x)):
+        raise ValueError(f"gait_rigid_force: x must be a finite ({N_REDUCED},) section state, got {x!r}")
+    period = float(period)
+    if not (0.0 < t_mid < period < 5.0):
+        raise ValueError(f"gait_rigid_force: need 0 < t_mid < period < 5 s, got {t_mid}, {period}")
+    t_final = period + float(np.max(delays)) + 0.02
+    knee = config.knee
+    q, qd = full_state(x, p, knee)
+    mid = simulate(p, make_state(q, qd), config, t_final=t_mid, out_dt=t_mid / 10)
+    pk = p.replace(k_ground=float(k_ground), c_ground=float(c_ground))
+    stiff = dataclasses.replace(config, newton_iters=max(config.newton_iters, STIFF_NEWTON_ITERS))
+    st = initial_state(pk, knee, q=np.asarray(mid.q[-1]), qd=np.asarray(mid.qd[-1]))
+    tr = simulate(pk, st, stiff, t_final=t_final - t_mid, out_dt=out_dt)
+    try:
+        h = post_impact_force(tr, delays)
+        i = int(np.argmin(np.abs(h["strikes"] + t_mid - period)))
+        if abs(h["strikes"][i] + t_mid - period) > 0.05:
+            raise ValueError(f"no heel strike within 50 ms of the period ({period:.4f} s)")
+    except ValueError as err:
+        raise ValueError(f"gait_rigid_force: {err} (plastic walk: {status_summary(tr)})") from None
+    return dict(
+        force=np.asarray(h["force"][i]),
+        delays=[float(d) for d in np.atleast_1d(delays)],
+        v0=float(h["v0"][i]),
+        k_ground=float(k_ground),
+        c_ground=float(c_ground),
+        status=status_summary(tr),
+    )

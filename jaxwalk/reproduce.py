@@ -28,6 +28,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from jaxwalk.impact import RIGID_DELAY
+
 KNEES = ("pin", "fourbar")
 LABEL = {"pin": "JK", "fourbar": "4B"}
 FIG_NAMES = (
@@ -114,9 +116,6 @@ def _walker(knee: str, p=None, config=None):
 #: per-step damped energies read 0.03 / 0.35 / 0.66 J in turn (their sum is right), so the descriptors
 #: of single steps are not defined there
 STIFF_K = 1e8
-#: delay after the heel strike of the rigid-comparable force [s] (jaxwalk.impact: the earliest of its
-#: delays at which both knees' plastic stiff-limit forces change by < 5 % over the last decade)
-RIGID_DELAY = 2e-3
 #: claims whose jaxwalk value comes from the -1 deg walks alone (the variant columns fill only these)
 WALK_CLAIMS = CLAIMS[1:11]
 

@@ -26,7 +26,7 @@ def _add_arguments(ap: argparse.ArgumentParser) -> None:
         "--alphas",
         type=float,
         nargs="+",
-        help="weightings in [0, 1]: 0 = impact only, 1 = spectral radius only (default 8 from 0 to 1)",
+        help="weightings in [0, 1]: 0 = impact only, 1 = spectral radius only (default 0, 0.46-0.57, 1: 8)",
     )
     ap.add_argument("--iters", type=int, default=8, help="Adam iterations per weighting (default 8)")
     ap.add_argument(

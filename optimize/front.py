@@ -43,13 +43,16 @@ import numpy as np
 #: [deg] grid of the refined stability boundary (:func:`refine_boundary`)
 REFINE_STEP_DEG = 0.01
 #: designs (and their gaits) closer than this in every coordinate are verified once. Adam's first step
-#: is ``-lr * g / (|g| + 1e-8)`` per coordinate, so weightings whose gradients share their signs reach
-#: the same design to ~1e-7 (measured: the three of the default front with alpha >= 0.714 ended within
-#: 4.1e-8 of each other, their gaits within 5e-11, the links within 1 nm); the verification's results
-#: move by far less than they are reported to (its boundaries are on a 0.01 deg grid)
+#: is ``-lr * g / (|g| + 1e-8)`` per coordinate, so weightings whose gradients share their signs start
+#: on the same design, and two weightings may end on one (the verification's results move by far less
+#: than they are reported to: its boundaries are on a 0.01 deg grid)
 SAME_DESIGN_TOL = 1e-6
-#: weightings of the default front: 8 points from impact only to spectral radius only
-DEFAULT_ALPHAS = tuple(float(a) for a in np.linspace(0.0, 1.0, 8))
+#: weightings of the default front: impact only, spectral radius only, and six between them where the
+#: weighted optimum moves from one end to the other. Near Table I the two scaled objectives trade at a
+#: rate of about one for one, so J_alpha's minimiser crosses over near alpha = 0.5 (measured, 8 Adam
+#: iterations: alpha <= 0.429 ended at -9.4 to -9.7 % impact, alpha >= 0.571 at +6.7 to +7.0 %; 0.46,
+#: 0.50, 0.54 at -7.0, -0.2 and +6.6 %); evenly spaced alphas leave the middle empty.
+DEFAULT_ALPHAS = (0.0, 0.46, 0.48, 0.5, 0.52, 0.54, 0.57, 1.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -188,15 +191,42 @@ def boundary(row: dict) -> dict:
     return dict(slope_deg=s, next_deg=nxt, how=how, cot=None if s is None else abs(math.sin(math.radians(s))))
 
 
-def _point(row: dict, impact0: float) -> dict:
+def rigid_force(p, config, x, period) -> dict:
+    """The rigid-comparable heel-strike force of a design's gait at the design slope
+    (:func:`jaxwalk.impact.gait_rigid_force`: a plastic stiff contact, k 1e10 N/m^1.5, c 1000 s/m), at
+    ``RIGID_DELAY`` (2 ms) after the strike and at every delay; ``failure`` instead if the plastic walk
+    has no heel strike."""
+    from jaxwalk.impact import RIGID_DELAY, gait_rigid_force
+
+    try:
+        r = gait_rigid_force(p, config, np.asarray(x, np.float64), period)
+    except ValueError as err:
+        return dict(failure=str(err))
+    j = r["delays"].index(RIGID_DELAY)
+    return dict(
+        force=float(r["force"][j]),
+        delay_s=RIGID_DELAY,
+        forces=[float(f) for f in r["force"]],
+        delays_s=r["delays"],
+        v0=r["v0"],
+        k_ground=r["k_ground"],
+        c_ground=r["c_ground"],
+        status=r["status"],
+    )
+
+
+def _point(row: dict, impact0: float, rigid0: float | None = None) -> dict:
     b = boundary(row)
     walked = row.get("last_walked") or {}
+    rigid = (row.get("rigid") or {}).get("force")
     return dict(
         b_mm=[1e3 * row[k] for k in ("b1", "b2", "b3", "b4")],
         theta_bt_deg=row["theta_bt_deg"],
         impact=row["impact"],
         impact_rel=row["impact"] / impact0,
         impact_max=row["impact_max"],
+        rigid=rigid,
+        rigid_rel=rigid / rigid0 if rigid is not None and rigid0 else None,
         grf_raw=(row.get("descriptors") or {}).get("grf_raw"),
         grf_loading=(row.get("descriptors") or {}).get("grf_loading"),
         rho=row["rho"],
@@ -211,28 +241,39 @@ def _point(row: dict, impact0: float) -> dict:
 
 def summary(front: dict) -> dict:
     """Which points beat Table I on both axes (lower impact and a shallower boundary), which are
-    Pareto-optimal among all points (Table I included)."""
+    Pareto-optimal among all points (Table I included); the same with the rigid-comparable force
+    (``rigid``, :func:`rigid_force`) as the force axis, over the points that have it."""
     ti = front["table_i"]
     pts = [p for p in front["points"] if p.get("boundary_deg") is not None]
     allp = pts + ([ti] if ti.get("boundary_deg") is not None else [])
 
-    def dominates(a, b):  # a at least as good on both, better on one; shallower = larger (negative) slope
-        ge = a["impact"] <= b["impact"] and a["boundary_deg"] >= b["boundary_deg"]
-        return ge and (a["impact"] < b["impact"] or a["boundary_deg"] > b["boundary_deg"])
+    def front_of(key):
+        have = [p for p in allp if p.get(key) is not None]
 
-    better = [
-        p["alpha"]
-        for p in pts
-        if ti.get("boundary_deg") is not None
-        and p["impact"] < ti["impact"]
-        and p["boundary_deg"] > ti["boundary_deg"]
-    ]
-    pareto = [
-        "table_i" if p is ti else p["alpha"]
-        for p in allp
-        if not any(dominates(o, p) for o in allp if o is not p)
-    ]
-    return dict(beats_table_i_on_both=better, pareto=pareto)
+        def dominates(a, b):  # at least as good on both, better on one; shallower = larger slope
+            ge = a[key] <= b[key] and a["boundary_deg"] >= b["boundary_deg"]
+            return ge and (a[key] < b[key] or a["boundary_deg"] > b["boundary_deg"])
+
+        better = [
+            p["alpha"]
+            for p in have
+            if p is not ti and ti in have and p[key] < ti[key] and p["boundary_deg"] > ti["boundary_deg"]
+        ]
+        pareto = [
+            "table_i" if p is ti else p["alpha"]
+            for p in have
+            if not any(dominates(o, p) for o in have if o is not p)
+        ]
+        return better, pareto
+
+    better, pareto = front_of("impact")
+    better_rigid, pareto_rigid = front_of("rigid")
+    return dict(
+        beats_table_i_on_both=better,
+        pareto=pareto,
+        beats_table_i_on_both_rigid=better_rigid,
+        pareto_rigid=pareto_rigid,
+    )
 
 
 def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
@@ -311,11 +352,12 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
         else:
             kw = dict(spec=spec, n_steps=settings.walk_steps, slopes_deg=slopes, stream=False)
             row = report.verify(z, base, par, config, x, **kw)
-            row["refined"] = refine_boundary(
-                par.params(jnp.asarray(z, jnp.float64), base), config, row["continuation"]
-            )
+            pz = par.params(jnp.asarray(z, jnp.float64), base)
+            row["refined"] = refine_boundary(pz, config, row["continuation"])
+            row["rigid"] = rigid_force(pz, config, row["x"], row["period"])
             rows.append((z, x, row))
-        return _point(row, impact0) | {"verification": row}
+        rigid0 = (front["table_i"].get("verification") or row).get("rigid", {}).get("force")
+        return _point(row, impact0, rigid0) | {"verification": row}
 
     if settings.verify:
         say("verifying Table I ...")
@@ -379,24 +421,28 @@ def _f(v, fmt):
 def front_table(front: dict) -> str:
     """Markdown table of the front: one row per point, Table I first."""
     head = (
-        "| design | alpha | b1, b2, b3, b4 [mm] | impact [W] (vs Table I) | spectral radius "
+        "| design | alpha | b1, b2, b3, b4 [mm] | impact [W] (vs Table I) "
+        "| rigid-comparable force [N] (vs Table I) | spectral radius "
         "| shallowest stable [deg] | how the gait is lost | shallowest slope walked (protocol) [deg] "
         "| time [s] |"
     )
-    lines = [head, "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = [head, "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     rows = [("Table I", front["table_i"])] + [(f"alpha {p['alpha']:.3f}", p) for p in front["points"]]
     for name, p in rows:
         if p.get("failure") and "impact" not in p:
-            lines.append(f"| {name} | {_f(p.get('alpha'), '.3f')} | - | - | - | - | {p['failure']} | - | - |")
+            a = _f(p.get("alpha"), ".3f")
+            lines.append(f"| {name} | {a} | - | - | - | - | - | {p['failure']} | - | - |")
             continue
         b = ", ".join(f"{v:.2f}" for v in p["b_mm"]) if "b_mm" in p else "-"
         rel = p.get("impact_rel")
         imp = f"{p['impact']:.4f} ({100 * (rel - 1):+.2f} %)" if rel is not None else f"{p['impact']:.4f}"
+        rr = p.get("rigid_rel")
+        rigid = _f(p.get("rigid"), ".1f") + (f" ({100 * (rr - 1):+.1f} %)" if rr is not None else "")
         bd = _f(p.get("boundary_deg"), ".2f")
         if p.get("boundary_next_deg") is not None:
             bd += f" (not at {p['boundary_next_deg']:.2f})"
         lines.append(
-            f"| {name} | {_f(p.get('alpha'), '.3f')} | {b} | {imp} | {p['rho']:.4f} | {bd} "
+            f"| {name} | {_f(p.get('alpha'), '.3f')} | {b} | {imp} | {rigid} | {p['rho']:.4f} | {bd} "
             f"| {p.get('how') or p.get('failure') or '-'} | {_f(p.get('last_walked_deg'), '.2f')} "
             f"| {_f(p.get('total_s'), '.0f')} |"
         )
@@ -406,45 +452,59 @@ def front_table(front: dict) -> str:
         lines += ["", f"Beats Table I on both axes: {', '.join(f'alpha {a:.3f}' for a in better) or 'none'}."]
         names = (a if isinstance(a, str) else f"alpha {a:.3f}" for a in s["pareto"])
         lines.append(f"Pareto-optimal: {', '.join(names)}.")
+        if "beats_table_i_on_both_rigid" in s:
+            br = s["beats_table_i_on_both_rigid"]
+            lines.append(
+                "With the rigid-comparable force as the force axis: beats Table I on both: "
+                f"{', '.join(f'alpha {a:.3f}' for a in br) or 'none'}; Pareto-optimal: "
+                + ", ".join(a if isinstance(a, str) else f"alpha {a:.3f}" for a in s["pareto_rigid"])
+                + "."
+            )
     return "\n".join(lines)
 
 
 def plot_front(front: dict, path) -> None:
-    """Impact (relative to Table I) against the measured stability boundary, Table I marked (small PNG)."""
+    """Impact objective and rigid-comparable force (relative to Table I) against the measured stability
+    boundary, Table I marked (small PNG; the second panel only where the points have that force)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     pts = [p for p in front["points"] if p.get("boundary_deg") is not None]
-    fig, ax = plt.subplots(figsize=(5.2, 3.8), dpi=100)
-    cmap = plt.get_cmap("viridis")
-    for p in pts:  # the bracket: stable at the point, not at the end of its bar
-        nxt = p.get("boundary_next_deg")
-        if nxt is not None:
-            y = 100 * (p["impact_rel"] - 1)
-            ax.plot([p["boundary_deg"], nxt], [y, y], "-", color=cmap(p["alpha"]), lw=1, zorder=2)
-    if pts:
-        sc = ax.scatter(
-            [p["boundary_deg"] for p in pts],
-            [100 * (p["impact_rel"] - 1) for p in pts],
-            c=[p["alpha"] for p in pts],
-            cmap=cmap,
-            vmin=0,
-            vmax=1,
-            zorder=3,
-            label="optimised design (bar: to the first unstable slope)",
-        )
-        fig.colorbar(sc, ax=ax, label="alpha (0: impact only, 1: spectral radius only)")
     ti = front["table_i"]
-    if ti.get("boundary_deg") is not None:
-        ax.plot([ti["boundary_deg"]], [0.0], "r*", ms=14, label="Table I", zorder=4)
-        ax.axhline(0.0, color="r", lw=0.5)
-        ax.axvline(ti["boundary_deg"], color="r", lw=0.5)
-    ax.set_xlabel("shallowest stable slope [deg] (shallower to the right)")
-    ax.set_ylabel("impact objective vs Table I [%]")
-    ax.set_title(f"four-bar knee designs, optimised at {front['settings']['slope_deg']} deg", fontsize=9)
-    ax.legend(fontsize=7, loc="best")
+    panels = [("impact_rel", "impact objective vs Table I [%]")]
+    if any(p.get("rigid_rel") is not None for p in pts):
+        panels.append(("rigid_rel", "rigid-comparable force (2 ms) vs Table I [%]"))
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 3.8), dpi=100, squeeze=False)
+    cmap = plt.get_cmap("viridis")
+    for ax, (key, label) in zip(axes[0], panels, strict=True):
+        have = [p for p in pts if p.get(key) is not None]
+        for p in have:  # the bracket: stable at the point, not at the end of its bar
+            nxt = p.get("boundary_next_deg")
+            if nxt is not None:
+                y = 100 * (p[key] - 1)
+                ax.plot([p["boundary_deg"], nxt], [y, y], "-", color=cmap(p["alpha"]), lw=1, zorder=2)
+        if have:
+            sc = ax.scatter(
+                [p["boundary_deg"] for p in have],
+                [100 * (p[key] - 1) for p in have],
+                c=[p["alpha"] for p in have],
+                cmap=cmap,
+                vmin=0,
+                vmax=1,
+                zorder=3,
+                label="optimised design (bar: to the first unstable slope)",
+            )
+            fig.colorbar(sc, ax=ax, label="alpha (0: impact only, 1: spectral radius only)")
+        if ti.get("boundary_deg") is not None:
+            ax.plot([ti["boundary_deg"]], [0.0], "r*", ms=14, label="Table I", zorder=4)
+            ax.axhline(0.0, color="r", lw=0.5)
+            ax.axvline(ti["boundary_deg"], color="r", lw=0.5)
+        ax.set_xlabel("shallowest stable slope [deg] (shallower to the right)")
+        ax.set_ylabel(label)
+        ax.set_title(f"four-bar knee designs, optimised at {front['settings']['slope_deg']} deg", fontsize=9)
+        ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -92,18 +92,19 @@ def test_refine_boundary_brackets_the_loss_on_the_fine_grid(monkeypatch):
 
 
 def _front():
-    def pt(alpha, impact, bd):
+    def pt(alpha, impact, bd, rigid):
         row = _row((0.018, 0.019, 0.0077, 0.018), impact, 0.4, dict(slope_deg=None, last_stable_deg=bd))
         row["refined"] = dict(stable_deg=bd, unstable_deg=bd + 0.01, how="NS")
-        return front._point(row, 4.0) | {"alpha": alpha, "total_s": 10.0}
+        row["rigid"] = dict(force=rigid)
+        return front._point(row, 4.0, 100.0) | {"alpha": alpha, "total_s": 10.0}
 
     return dict(
         settings=dict(slope_deg=-0.4),
-        table_i=pt(None, 4.0, -0.28) | {"alpha": None},
+        table_i=pt(None, 4.0, -0.28, 100.0) | {"alpha": None},
         points=[
-            pt(0.0, 3.9, -0.29),
-            pt(0.5, 3.95, -0.27),
-            pt(1.0, 4.1, -0.25),
+            pt(0.0, 3.9, -0.29, 120.0),
+            pt(0.5, 3.95, -0.27, 105.0),
+            pt(1.0, 4.1, -0.25, 80.0),
             dict(alpha=0.7, failure="fell"),
         ],
     )
@@ -115,9 +116,17 @@ def test_summary_finds_designs_better_on_both_axes_and_the_pareto_set():
     assert s["beats_table_i_on_both"] == [0.5]  # lower impact and a shallower boundary
     # 0.0: lowest impact; 0.5 and 1.0 trade; Table I is dominated by 0.5
     assert s["pareto"] == [0.0, 0.5, 1.0]
+    # on the rigid-comparable force axis: 1.0 has less force and a shallower boundary; 0.0 and 0.5 more
+    # force, 0.5 a shallower boundary than Table I but dominated by 1.0, 0.0 by Table I
+    assert s["beats_table_i_on_both_rigid"] == [1.0] and s["pareto_rigid"] == [1.0]
     f["points"][1]["boundary_deg"] = -0.30  # now nothing beats Table I on both
     s = front.summary(f)
     assert s["beats_table_i_on_both"] == [] and "table_i" in s["pareto"]
+    for p in f["points"][:3] + [f["table_i"]]:  # a point without the force is left out of that axis
+        p["rigid"] = p["rigid_rel"] = None
+    f["points"][2]["rigid"] = 80.0
+    s = front.summary(f)
+    assert s["beats_table_i_on_both_rigid"] == [] and s["pareto_rigid"] == [1.0]
 
 
 def test_table_and_figure(tmp_path):
@@ -128,6 +137,9 @@ def test_table_and_figure(tmp_path):
     assert lines[0].startswith("| design | alpha | b1, b2, b3, b4 [mm]")
     assert "| Table I |" in lines[2] and "18.00, 19.00, 7.70, 18.00" in lines[2]
     assert "-2.50 %" in text and "fell" in text and "Beats Table I on both axes: alpha 0.500." in text
+    assert "| 80.0 (-20.0 %) |" in lines[5] and "| 100.0 (+0.0 %) |" in lines[2]
+    assert "rigid-comparable force as the force axis: beats Table I on both: alpha 1.000" in text
+    assert all(line.count("|") == lines[0].count("|") for line in lines[:7])
     front.plot_front(f, tmp_path / "front.png")
     assert (tmp_path / "front.png").stat().st_size < 200_000
 
@@ -188,6 +200,10 @@ def test_a_short_front_runs_end_to_end(tmp_path):
         assert p["boundary_deg"] is not None and p["walk_steps"] == 3
     impact_only, rho_only = f["points"]
     assert impact_only["impact"] < ti["impact"] and rho_only["rho"] < ti["rho"]
+    # the rigid-comparable force of every verified gait (a plastic stiff contact: tens of N at 2 ms)
+    for p in [ti, *f["points"]]:
+        assert "failure" not in p["verification"]["rigid"], p["verification"]["rigid"]
+        assert 20.0 < p["rigid"] < 300.0, p["rigid"]
     assert np.isfinite(ti["impact"]) and ti["impact_rel"] == pytest.approx(1.0)
 
 
@@ -200,7 +216,7 @@ def test_table_without_verification_has_no_boundary_columns_filled():
         summary=None,
     )
     lines = front.front_table(f).splitlines()
-    assert len(lines) == 4 and "| Table I | - | - | 4.0000 | 0.4000 | - |" in lines[2]
+    assert len(lines) == 4 and "| Table I | - | - | 4.0000 | - | 0.4000 | - |" in lines[2]
     assert "3.9000 (-2.50 %)" in lines[3] and lines[3].count("| - |") >= 2
 
 
@@ -235,11 +251,19 @@ def test_run_front_shares_evaluations_and_verifies_each_design_once(monkeypatch,
         verified.append(np.asarray(z).tolist())
         loss = dict(last_stable_deg=-0.3, how="NS")
         row = _row((0.018, 0.019, 0.0077, 0.018), 4.0 + float(np.sum(z)), 0.4, loss)
-        return row | dict(clearance_soft=1e-3, continuation=[], objective=-1.0)
+        return row | dict(clearance_soft=1e-3, continuation=[], objective=-1.0, x=x0.tolist(), period=0.8)
+
+    rigid_calls = []
+
+    def rigid_force(p, config, x, period):
+        rigid_calls.append(x)
+        assert period == 0.8
+        return dict(force=100.0 - 10.0 * len(rigid_calls))
 
     monkeypatch.setattr(loop, "run", run)
     monkeypatch.setattr(report, "verify", verify)
     monkeypatch.setattr(front, "refine_boundary", lambda *a: None)
+    monkeypatch.setattr(front, "rigid_force", rigid_force)
     alphas = (0.0, 0.25, 0.5, 1.0)
     s = front.FrontSettings(alphas=alphas, iters=2, slopes_deg=(-0.4, -0.35), walk_steps=3)
     f = front.run_front(s, tmp_path, stream=False)
@@ -249,6 +273,11 @@ def test_run_front_shares_evaluations_and_verifies_each_design_once(monkeypatch,
     p05, p1 = f["points"][2], f["points"][3]
     assert p1["verification"].get("shared") and not p05["verification"].get("shared")
     assert p1["b_mm"] == p05["b_mm"] and p1["impact"] == p05["impact"]
+    # the rigid-comparable force: once per verified design, from its gait, relative to Table I's
+    assert len(rigid_calls) == 4 and rigid_calls[0] == x0.tolist()
+    assert f["table_i"]["rigid"] == 90.0 and f["table_i"]["rigid_rel"] == pytest.approx(1.0)
+    assert p05["rigid"] == 60.0 and p05["rigid_rel"] == pytest.approx(60.0 / 90.0)
+    assert p1["rigid"] == p05["rigid"]
     # alpha 1: the objective of the shared row re-weighed, rho / rho_TI = 1 (Table I's 0.4)
     assert p1["verification"]["objective"] == pytest.approx(1.0)
     assert f["evaluations"] == dict(solved=0, reused=0)

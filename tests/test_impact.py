@@ -107,3 +107,39 @@ def test_post_impact_force_converges_in_the_plastic_stiff_limit():
         # a stance foot carries about the walker's weight (6 kg: 58.9 N) once the impact is over
         assert 45.0 < r[knee]["force"][-1][d.index(10e-3)] < 60.0
     assert 0.2 < r["default_restitution"] < 0.3
+
+
+def test_gait_rigid_force_refuses_a_bad_state_and_times():
+    from jaxwalk.params import WalkerConfig
+    from jaxwalk.presets import default_params
+
+    p, cfg = default_params(-1.0), WalkerConfig(knee="fourbar")
+    with pytest.raises(ValueError, match=r"x must be a finite \(10,\)"):
+        impact.gait_rigid_force(p, cfg, np.zeros(9), 0.7)
+    with pytest.raises(ValueError, match="x must be a finite"):
+        impact.gait_rigid_force(p, cfg, np.full(10, np.nan), 0.7)
+    with pytest.raises(ValueError, match="period"):
+        impact.gait_rigid_force(p, cfg, np.zeros(10), 0.2)  # not after t_mid (0.3 s)
+
+
+@pytest.mark.slow
+def test_gait_rigid_force_of_the_periodic_gait_converges_and_carries_the_weight():
+    """The rigid-comparable force of the four-bar's periodic gait at -1 deg (the heel strike after its
+    touchdown section, on the plastic stiff contact): from 2 ms on it changes by < 5 % from 1e9 to
+    1e10 N/m^1.5, and 10 ms after the strike the new stance foot carries about the walker's weight
+    (58.9 N), as in :func:`rigid_limit`'s walks from rest."""
+    from jaxwalk import periodic
+    from jaxwalk.params import WalkerConfig
+    from jaxwalk.presets import default_params
+
+    p, cfg = default_params(-1.0), WalkerConfig(knee="fourbar")
+    g = periodic.solve(p, cfg)
+    assert bool(g.converged)
+    r9, r10 = (impact.gait_rigid_force(p, cfg, g.x, g.period, k_ground=k) for k in (1e9, 1e10))
+    d = r10["delays"]
+    late = [d.index(x) for x in (2e-3, 3e-3, 5e-3, 10e-3)]
+    change = np.abs(r10["force"] - r9["force"]) / np.abs(r10["force"])
+    assert np.all(change[late] < 0.05), change
+    assert 45.0 < r10["force"][d.index(10e-3)] < 60.0, r10["force"]
+    assert r10["force"][d.index(impact.RIGID_DELAY)] > r10["force"][d.index(10e-3)]  # the impact's tail
+    assert 0.3 < r10["v0"] < 0.5 and r10["status"] == "ok", r10
