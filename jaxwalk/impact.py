@@ -201,9 +201,9 @@ def gait_rigid_force(
     adjusts y_h alone: the compliant contact's penetration would be a ~1e3x overload there), and it is
     walked on the plastic stiff contact (``k_ground``, ``c_ground``) to ``max(delays) + 20 ms`` past the
     gait's ``period``; :func:`post_impact_force` reads the force after the heel strike nearest to the
-    period (the next touchdown). The gait is the compliant walker's, so this is
-    the force a plastic stiff contact gives *that* gait's heel strike (its approach speed, 0.21-0.23 m/s
-    at -0.4 deg, depends on the contact by < 1 %: :func:`rigid_limit`'s walks at -1 deg).
+    period (the next touchdown). The gait is the compliant walker's, so this is the force a plastic
+    stiff contact gives *that* gait's heel strike; the heel's approach speed hardly depends on the
+    contact (0.38-0.39 m/s from 1e7 to 1e10 N/m^1.5 in :func:`rigid_limit`'s walks at -1 deg).
 
     Args:
         p: parameters of the walker whose gait ``x`` is.
