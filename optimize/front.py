@@ -17,8 +17,10 @@ continuation of its periodic gait towards flat ground, with the slope where it l
 and the paper's protocol (100 steps on each slope from the previous slope's gait). The front's
 efficiency axis is that *measured* boundary, not the proxy: the shallowest slope with a stable
 periodic gait, refined to 0.01 deg between the continuation's last stable slope and the next
-(:func:`refine_boundary`; COT = sin of it). :func:`summary` says which points beat Table I on both
-axes.
+(:func:`refine_boundary`; COT = sin of it). Each verified gait also gets its rigid-comparable
+heel-strike force (:func:`rigid_force`: a plastic stiff contact, 2 ms after the strike), reported beside
+the impact objective, not optimised. :func:`summary` says which points beat Table I on both axes, with
+either force.
 
 Work shared between the weightings: one :class:`optimize.objectives.EvaluationCache` holds every
 evaluation (all weightings start at Table I, so that one is solved once), and a design reached by
