@@ -450,17 +450,16 @@ def front_table(front: dict) -> str:
         )
     s = front.get("summary")
     if s:
-        better = s["beats_table_i_on_both"]
-        lines += ["", f"Beats Table I on both axes: {', '.join(f'alpha {a:.3f}' for a in better) or 'none'}."]
-        names = (a if isinstance(a, str) else f"alpha {a:.3f}" for a in s["pareto"])
-        lines.append(f"Pareto-optimal: {', '.join(names)}.")
+
+        def names(pts):  # summary entries: an alpha, or "table_i"
+            return ", ".join(a if isinstance(a, str) else f"alpha {a:.3f}" for a in pts) or "none"
+
+        lines += ["", f"Beats Table I on both axes: {names(s['beats_table_i_on_both'])}."]
+        lines.append(f"Pareto-optimal: {names(s['pareto'])}.")
         if "beats_table_i_on_both_rigid" in s:
-            br = s["beats_table_i_on_both_rigid"]
             lines.append(
                 "With the rigid-comparable force as the force axis: beats Table I on both: "
-                f"{', '.join(f'alpha {a:.3f}' for a in br) or 'none'}; Pareto-optimal: "
-                + ", ".join(a if isinstance(a, str) else f"alpha {a:.3f}" for a in s["pareto_rigid"])
-                + "."
+                f"{names(s['beats_table_i_on_both_rigid'])}; Pareto-optimal: {names(s['pareto_rigid'])}."
             )
     return "\n".join(lines)
 
