@@ -1,4 +1,4 @@
-"""The heel-strike force that a rigid model reports, and its compliant counterpart (host-side).
+"""The heel-strike force that a rigid model reports, and its compliant counterpart.
 
 The paper's (the lab's) model has a rigid, perfectly plastic heel strike, and its "GRF peak" is the normal
 multiplier of the new stance foot after the impact: a finite force, not the impulse. A compliant contact
@@ -11,15 +11,27 @@ after the impact settles (benchmarks/README.md, Heel-strike force). With c = :da
 restitution is below 0.01 and the force history after the impact converges as k grows:
 :func:`post_impact_force` reads it at fixed delays after the strike, and :func:`rigid_limit` is the
 study (both knees, the last decade of stiffness) that ``jaxwalk reproduce`` reports.
+
+Two ways to read it on a periodic gait: :func:`gait_rigid_force` (host side, the reference) walks the
+gait from mid-swing on the plastic stiff contact through the next heel strike; :func:`section_rigid_force`
+(pure, traceable, differentiable: the design objective of :mod:`optimize.objectives`) starts the plastic
+contact at the touchdown section itself, 3-5 ms before the force is read, in fixed steps.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
+from jaxwalk.contact import ground_penetration
 from jaxwalk.events import CONTACT_THRESHOLD, heel_strikes
+from jaxwalk.kinematics import lowest_points
+from jaxwalk.simulate import FATAL, make_state, prepare, simulate_state_steps
+from jaxwalk.step_map import ALIGN_DONE, ALIGN_SHORT, full_state, smooth_config
+from jaxwalk.walker import acceleration
 
 #: Hunt-Crossley damping of the plastic stiff-limit study [s/m]: restitution 0.003 at the heel's 0.39 m/s
 PLASTIC_C = 1000.0
@@ -34,6 +46,16 @@ RIGID_DELAY = 2e-3
 #: Newton iterations of the stiff-limit walks (at the default 6, the first heel strike at 1e9-1e10 is
 #: flagged as not converged; 10 give the same forces to 0.4 % at 1 ms and identical ones from 2 ms on)
 STIFF_NEWTON_ITERS = 10
+#: level of the striking foot's lowest point [pen widths] on which :func:`section_rigid_force`'s steps
+#: through the strike start (the stiff plastic contact's force there is ~1e-5 N)
+ALIGN_WIDTHS = 15.0
+#: fixed step [s] and number of steps of :func:`section_rigid_force` (5 ms: the strike comes 1.9-2.1 ms
+#: after the section on the designs seen, its force is read 2 ms later). Measured on Table I and the two
+#: ends of the stored front at -0.4 deg: steps of 2e-5, 1e-5 and 5e-6 s give the same 2 ms force to 1e-4
+#: of it, and the force agrees with :func:`gait_rigid_force`'s to 5e-4 (107.36 / 80.66 / 121.57 N
+#: against 107.37 / 80.65 / 121.62 N)
+SECTION_STEP = 2e-5
+SECTION_STEPS = 260  # 5 ms and the alignment's few extra steps
 
 
 def hc_restitution(cv0: float) -> float:
@@ -251,4 +273,95 @@ def gait_rigid_force(
         k_ground=float(k_ground),
         c_ground=float(c_ground),
         status=status_summary(tr),
+    )
+
+
+def _stiff_height(force, p_stiff):
+    """Height [m] of a foot point at which the contact of ``p_stiff`` carries the elastic ``force``
+    (the inverse of ``k s^1.5`` with ``s = w softplus(-y / w)``); floored like the penetration."""
+    w = p_stiff.pen_width
+    s = jnp.maximum((force / p_stiff.k_ground) ** (2.0 / 3.0), 1e-30)
+    return -w * jnp.log(jnp.expm1(s / w))
+
+
+def section_rigid_force(
+    x,
+    p,
+    config,
+    *,
+    delay=RIGID_DELAY,
+    k_ground=PLASTIC_KS[-1],
+    c_ground=PLASTIC_C,
+    step=SECTION_STEP,
+    n_steps: int = SECTION_STEPS,
+):
+    """The rigid-comparable heel-strike force of a gait, from its touchdown section state (traceable).
+
+    The differentiable counterpart of :func:`gait_rigid_force`: the walker of ``p`` at the section state
+    ``x`` (:func:`jaxwalk.step_map.full_state`: leg 1 descending at the section height, leg 2 the
+    trailing stance foot) is put on the plastic stiff contact (``k_ground``, ``c_ground``) there, and
+    walked ``n_steps`` fixed Radau steps of ``step``; the force is the striking foot's normal force
+    ``delay`` after its strike (the crossing of ``CONTACT_THRESHOLD``, located log-linearly between
+    steps: the force rises exponentially there), interpolated linearly between steps. The steps are
+    phase-locked to the strike: they land on the striking foot's level ``ALIGN_WIDTHS`` ground-smoothing
+    widths above the ground and run on from it (as :func:`jaxwalk.step_map.align_strike` does for the
+    knees), so the discretisation error and the interpolation are smooth functions of the design; on a
+    fixed grid, central differences at 1e-5 and 1e-4 missed the jvp by up to 7 % and 100 %. At the
+    section the trailing foot carries the compliant contact's load at the compliant penetration, a ~1e3x
+    overload on the stiff contact; the walker is lifted (y_h alone) so that the trailing foot's stiff
+    contact carries the same elastic force, which lifts the striking foot as much (~0.3 mm: its strike
+    comes 1.9-2.1 ms after the section on the designs seen, not ~0.6 ms). Shifting the trailing foot's
+    normal velocity to zero as well changed the force by < 1e-4 of it (measured), so the velocity is left
+    alone.
+
+    Pure and smooth in ``(x, p)`` (central differences at 1e-5 equal the jvp to ~1e-6, measured):
+    ``jax.jvp`` gives its design derivatives. Kinks remain where the strike or the read time crosses a
+    step of the locked grid, i.e. where the strike's delay after the level changes by a whole step
+    (2e-5 s), far apart in the design.
+
+    Args:
+        x: (10,) section state. p: parameters (of the compliant gait; its contact is replaced).
+        config: static configuration (Newton iterations raised to ``STIFF_NEWTON_ITERS``).
+        delay: [s] after the strike. k_ground, c_ground: the stiff contact. step, n_steps: the steps.
+    Returns:
+        dict: ``force`` [N] (NaN if no strike, or its delay past the horizon, or a fatal status),
+        ``strike_t`` [s] after the section, ``status`` (integrator status bits), ``found``.
+    """
+    knee = config.knee
+    iters = max(config.newton_iters, STIFF_NEWTON_ITERS)
+    cfg = dataclasses.replace(smooth_config(config), newton_iters=iters)
+    p = prepare(p, cfg)
+    pk = p.replace(k_ground=jnp.asarray(k_ground, jnp.float64), c_ground=jnp.asarray(c_ground, jnp.float64))
+    q, qd = full_state(x, p, knee)
+    y_tr = lowest_points(q, p, knee)[1, 1]
+    carried = p.k_ground * ground_penetration(y_tr, p) ** 1.5  # the trailing foot's elastic force
+    q = q.at[1].add(_stiff_height(carried, pk) - y_tr)
+    y_level = ALIGN_WIDTHS * p.pen_width
+    h = jnp.asarray(step, q.dtype)
+
+    def step_size(s):
+        # the strike's steps start on a fixed level of the striking foot (as ``step_map.align_strike``
+        # does for the knees): the predicted time to it, aimed short, then ``s + h`` once within
+        # ALIGN_DONE, so the grid's phase against the strike is locked and the discretisation error is
+        # a smooth function of the design
+        y, vy = jax.jvp(lambda qq: lowest_points(qq, pk, knee)[0, 1], (s.q,), (s.qd,))
+        falling = (vy < -1e-3) & (y > y_level)
+        ahead = jnp.where(falling, (y - y_level) / jnp.where(falling, -vy, 1.0), 1.0)
+        aim = ahead * (1.0 - ALIGN_SHORT * jnp.minimum(ahead / h, 1.0))
+        return jnp.where(falling, jnp.where(ahead < ALIGN_DONE, ahead + h, jnp.minimum(h, aim)), h)
+
+    st = simulate_state_steps(pk, make_state(q, qd), cfg, n_steps, step_size, lambda a, b: jnp.asarray(False))
+    f = jax.vmap(lambda qq, vv: acceleration(qq, vv, pk, cfg)[1]["grf"][0, 1])(st.q, st.qd)
+    t = st.t
+    up = (f[:-1] < CONTACT_THRESHOLD) & (f[1:] >= CONTACT_THRESHOLD)
+    i = jnp.argmax(up)
+    f0, f1 = jnp.maximum(f[i], 1e-300), jnp.maximum(f[i + 1], CONTACT_THRESHOLD)
+    strike = t[i] + (t[i + 1] - t[i]) * jnp.log(CONTACT_THRESHOLD / f0) / jnp.log(f1 / f0)
+    found = jnp.any(up) & (strike + delay <= t[-1]) & ((st.status[-1] & FATAL) == 0)
+    force = jnp.interp(strike + delay, t, f)
+    return dict(
+        force=jnp.where(found, force, jnp.nan),
+        strike_t=jnp.where(found, strike, jnp.nan),
+        status=st.status[-1],
+        found=found,
     )

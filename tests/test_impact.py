@@ -143,3 +143,40 @@ def test_gait_rigid_force_of_the_periodic_gait_converges_and_carries_the_weight(
     assert 45.0 < r10["force"][d.index(10e-3)] < 60.0, r10["force"]
     assert r10["force"][d.index(impact.RIGID_DELAY)] > r10["force"][d.index(10e-3)]  # the impact's tail
     assert 0.3 < r10["v0"] < 0.5 and r10["status"] == "ok", r10
+
+
+@pytest.mark.slow
+def test_section_rigid_force_is_the_walk_from_mid_swing_and_smooth_in_the_state():
+    """The differentiable rigid-comparable force (a 5 ms plastic walk from the touchdown section,
+    steps phase-locked to the strike) against the reference walk from mid-swing
+    (:func:`gait_rigid_force`) on the four-bar's periodic gait at -1 deg: within 0.2 % at 2 ms
+    (measured 5e-4 at -0.4 deg on three designs); its jvp along a state and parameter direction
+    equals central differences at 1e-5 within 1e-4 (the phase lock is what makes it smooth: with the
+    steps on a fixed grid, the differences at 1e-5 and 1e-4 missed the jvp by up to 7 % and 100 %);
+    a NaN state is flagged (NaN force, not found), not passed on as a number."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxwalk import periodic
+    from jaxwalk.params import WalkerConfig
+    from jaxwalk.presets import default_params
+
+    p, cfg = default_params(-1.0), WalkerConfig(knee="fourbar")
+    g = periodic.solve(p, cfg)
+    assert bool(g.converged)
+    ref = impact.gait_rigid_force(p, cfg, g.x, g.period)
+    f = jax.jit(lambda x, slope: impact.section_rigid_force(x, p.replace(slope=slope), cfg))
+    r = f(g.x, jnp.asarray(p.slope, jnp.float64))
+    assert bool(r["found"]) and int(r["status"]) == 0
+    assert 1e-3 < float(r["strike_t"]) < 3e-3
+    want = ref["force"][ref["delays"].index(impact.RIGID_DELAY)]
+    assert float(r["force"]) == pytest.approx(want, rel=2e-3)
+    dx = jnp.asarray(np.random.default_rng(0).normal(size=10) * 0.1)
+    s0 = jnp.asarray(p.slope, jnp.float64)
+    force = lambda x, s: f(x, s)["force"]  # noqa: E731
+    _, d = jax.jit(lambda x, s: jax.jvp(force, (x, s), (dx, jnp.ones_like(s))))(g.x, s0)
+    h = 1e-5
+    fd = (float(force(g.x + h * dx, s0 + h)) - float(force(g.x - h * dx, s0 - h))) / (2 * h)
+    assert abs(fd) > 1.0 and float(d) == pytest.approx(fd, rel=1e-4)
+    bad = f(jnp.full(10, jnp.nan), s0)
+    assert not bool(bad["found"]) and np.isnan(float(bad["force"]))
