@@ -33,6 +33,7 @@ def _flag_overrides(args) -> dict:
         ("loop", "max_iters"): args.iters,
         ("loop", "learning_rate"): args.lr,
         ("objective", "w_impact"): args.w_impact,
+        ("objective", "w_rigid"): args.w_rigid,
         ("objective", "w_efficiency"): args.w_efficiency,
         ("objective", "w_stability"): args.w_stability,
         ("objective", "rho_max"): args.rho_max,
@@ -206,7 +207,8 @@ def _add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--param-set", choices=("A", "B"), help="lab parameter set (default A)")
     ap.add_argument("--iters", type=int, help="optimisation iterations (gradient evaluations)")
     ap.add_argument("--lr", type=float, help="Adam learning rate in design units")
-    ap.add_argument("--w-impact", type=float, help="weight of the impact term")
+    ap.add_argument("--w-impact", type=float, help="weight of the impact term (compliant smooth peak)")
+    ap.add_argument("--w-rigid", type=float, help="weight of the rigid-comparable force (default 0)")
     ap.add_argument("--w-efficiency", type=float, help="weight of the spectral radius")
     ap.add_argument("--w-stability", type=float, help="weight of the stability penalty")
     ap.add_argument("--rho-max", type=float, help="spectral radius above which the penalty acts")

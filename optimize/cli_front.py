@@ -26,7 +26,14 @@ def _add_arguments(ap: argparse.ArgumentParser) -> None:
         "--alphas",
         type=float,
         nargs="+",
-        help="weightings in [0, 1]: 0 = impact only, 1 = spectral radius only (default 0, 0.46-0.57, 1: 8)",
+        help="weightings in [0, 1]: 0 = force only, 1 = spectral radius only (default 0, 0.46-0.57, 1: 8)",
+    )
+    ap.add_argument(
+        "--force",
+        choices=("rigid", "impact"),
+        default="rigid",
+        help="the force optimised: rigid-comparable (2 ms after the strike on a plastic stiff contact, "
+        "default) or the compliant contact's smooth impact peak",
     )
     ap.add_argument("--iters", type=int, default=8, help="Adam iterations per weighting (default 8)")
     ap.add_argument(
@@ -64,6 +71,7 @@ def settings(args):
         walk_steps=args.walk_steps,
         verify=not args.no_verify,
         w_clearance=args.w_clearance,
+        force=args.force,
     )
 
 

@@ -3,10 +3,14 @@
 Each point of the front is one gradient optimisation (:func:`optimize.loop.run`, Adam) from Table I's
 knee of the weighted objective
 
-    J_alpha = (1 - alpha) impact / impact_TI + alpha rho / rho_TI   (+ the stability and clearance penalties)
+    J_alpha = (1 - alpha) F / F_TI + alpha rho / rho_TI   (+ the stability and clearance penalties)
 
 at the design slope, the two terms scaled by Table I's values so that ``alpha`` in [0, 1] runs from
-"lowest heel-strike force" (0) to "smallest spectral radius" (1). Both terms are evaluated on one
+"lowest heel-strike force" (0) to "smallest spectral radius" (1). The force F is
+``FrontSettings.force``: by default the rigid-comparable heel-strike force (``"rigid"``: the striking
+foot's force 2 ms after the strike on a plastic stiff contact, the force a rigid plastic model reports,
+:func:`jaxwalk.impact.section_rigid_force`), or the compliant contact's smooth peak (``"impact"``);
+the other is reported beside it. Both terms are evaluated on one
 periodic gait, at the design slope (default -0.4 deg): there the spectral radius ranks designs by
 the slope at which their gait loses stability with Spearman -0.976 (8 designs,
 ``optimize.efficiency_proxy``, docs/optimize.md); a gait at a second slope would double every
@@ -17,10 +21,10 @@ continuation of its periodic gait towards flat ground, with the slope where it l
 and the paper's protocol (100 steps on each slope from the previous slope's gait). The front's
 efficiency axis is that *measured* boundary, not the proxy: the shallowest slope with a stable
 periodic gait, refined to 0.01 deg between the continuation's last stable slope and the next
-(:func:`refine_boundary`; COT = sin of it). Each verified gait also gets its rigid-comparable
-heel-strike force (:func:`rigid_force`: a plastic stiff contact, 2 ms after the strike), reported beside
-the impact objective, not optimised. :func:`summary` says which points beat Table I on both axes, with
-either force.
+(:func:`refine_boundary`; COT = sin of it). Each verified gait's rigid-comparable force is also
+walked independently (:func:`rigid_force`: from mid-swing on the plastic contact through the strike,
+:func:`jaxwalk.impact.gait_rigid_force`), a check of the objective's 5 ms walk from the section.
+:func:`summary` says which points beat Table I on both axes, with either force.
 
 Work shared between the weightings: one :class:`optimize.objectives.EvaluationCache` holds every
 evaluation (all weightings start at Table I, so that one is solved once), and a design reached by
@@ -55,6 +59,8 @@ SAME_DESIGN_TOL = 1e-6
 #: iterations: alpha <= 0.429 ended at -9.4 to -9.7 % impact, alpha >= 0.571 at +6.7 to +7.0 %; 0.46,
 #: 0.50, 0.54 at -7.0, -0.2 and +6.6 %); evenly spaced alphas leave the middle empty.
 DEFAULT_ALPHAS = (0.0, 0.46, 0.48, 0.5, 0.52, 0.54, 0.57, 1.0)
+#: the force axes a front can optimise (:class:`FrontSettings`)
+FORCES = ("rigid", "impact")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,6 +81,8 @@ class FrontSettings:
         w_clearance: weight of the swing-foot clearance penalty (``ObjectiveSpec``; default 0: the
             verification measures whether a design's gait survives, and the penalty's default floor,
             0.04 mm, was set for the -1 deg gait).
+        force: the force axis optimised: ``"rigid"`` (the rigid-comparable force, default) or
+            ``"impact"`` (the compliant contact's smooth peak).
     """
 
     slope_deg: float = -0.4
@@ -87,8 +95,11 @@ class FrontSettings:
     verify: bool = True
     param_set: str = "A"
     w_clearance: float = 0.0
+    force: str = "rigid"
 
     def __post_init__(self):
+        if self.force not in FORCES:
+            raise ValueError(f"front force must be one of {', '.join(FORCES)}, got {self.force!r}")
         if not self.alphas or any(not (0.0 <= float(a) <= 1.0) for a in self.alphas):
             raise ValueError(
                 f"front alphas must be a non-empty list of weights in [0, 1], got {self.alphas!r}"
@@ -115,9 +126,15 @@ class FrontSettings:
         return [round(self.slope_deg + 0.05 * k, 6) for k in range(max(n, 0) + 1)]
 
 
-def weights(alpha: float, impact0: float, rho0: float) -> dict:
-    """``w_impact`` and ``w_efficiency`` of weighting ``alpha``, scaled by Table I's values."""
-    return dict(w_impact=(1.0 - alpha) / impact0, w_efficiency=alpha / rho0)
+def weights(alpha: float, force0: float, rho0: float, force: str = "rigid") -> dict:
+    """``w_rigid`` (or ``w_impact``, by ``force``) and ``w_efficiency`` of weighting ``alpha``, scaled by
+    Table I's values; the other force's weight 0."""
+    w = (1.0 - alpha) / force0
+    return dict(
+        w_impact=w if force == "impact" else 0.0,
+        w_rigid=w if force == "rigid" else 0.0,
+        w_efficiency=alpha / rho0,
+    )
 
 
 def _stable(g: dict) -> bool:
@@ -220,7 +237,7 @@ def rigid_force(p, config, x, period) -> dict:
 def _point(row: dict, impact0: float, rigid0: float | None = None) -> dict:
     b = boundary(row)
     walked = row.get("last_walked") or {}
-    rigid = (row.get("rigid") or {}).get("force")
+    rigid = row.get("rigid_n")
     return dict(
         b_mm=[1e3 * row[k] for k in ("b1", "b2", "b3", "b4")],
         theta_bt_deg=row["theta_bt_deg"],
@@ -229,6 +246,7 @@ def _point(row: dict, impact0: float, rigid0: float | None = None) -> dict:
         impact_max=row["impact_max"],
         rigid=rigid,
         rigid_rel=rigid / rigid0 if rigid is not None and rigid0 else None,
+        rigid_check=(row.get("rigid_check") or {}).get("force"),
         grf_raw=(row.get("descriptors") or {}).get("grf_raw"),
         grf_loading=(row.get("descriptors") or {}).get("grf_loading"),
         rho=row["rho"],
@@ -327,12 +345,16 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
         raise DesignFailure(
             f"Table I has no periodic gait at {settings.slope_deg} deg: {failure_message(ev0)}"
         )
-    impact0, rho0 = float(ev0.impact), float(ev0.gait.spectral_radius)
+    impact0, rho0, rigid0 = float(ev0.impact), float(ev0.gait.spectral_radius), float(ev0.rigid)
+    if not math.isfinite(rigid0):
+        raise DesignFailure(f"Table I's rigid-comparable force at {settings.slope_deg} deg is not finite")
+    force0 = rigid0 if settings.force == "rigid" else impact0
+    weight = float(base.weight())
     x0 = np.asarray(ev0.gait.x)
     slopes = settings.verification_slopes() if settings.verify else None
     front = dict(
         settings=dataclasses.asdict(settings) | {"slopes_deg": slopes},
-        table_i=dict(impact=impact0, rho=rho0),
+        table_i=dict(impact=impact0, rigid=rigid0 * weight, rho=rho0),
         points=[],
     )
 
@@ -349,17 +371,19 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
         if same is not None:
             # the same design and gait: its verification, the objective re-weighed
             row = copy.deepcopy(same)
-            j = combine(*(jnp.asarray(row[k]) for k in ("impact", "rho", "clearance_soft")), spec)[0]
+            keys = ("impact", "rho", "clearance_soft", "rigid")
+            impact, rho, clear, rigid = (jnp.asarray(row[k]) for k in keys)
+            j = combine(impact, rho, clear, spec, rigid)[0]
             row["objective"], row["shared"] = float(j), True
         else:
             kw = dict(spec=spec, n_steps=settings.walk_steps, slopes_deg=slopes, stream=False)
             row = report.verify(z, base, par, config, x, **kw)
             pz = par.params(jnp.asarray(z, jnp.float64), base)
             row["refined"] = refine_boundary(pz, config, row["continuation"])
-            row["rigid"] = rigid_force(pz, config, row["x"], row["period"])
+            row["rigid_n"] = row["rigid"] * float(pz.weight())
+            row["rigid_check"] = rigid_force(pz, config, row["x"], row["period"])
             rows.append((z, x, row))
-        rigid0 = (front["table_i"].get("verification") or row).get("rigid", {}).get("force")
-        return _point(row, impact0, rigid0) | {"verification": row}
+        return _point(row, impact0, rigid0 * weight) | {"verification": row}
 
     if settings.verify:
         say("verifying Table I ...")
@@ -367,7 +391,9 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
         save()
     for k, alpha in enumerate(settings.alphas):
         alpha = float(alpha)
-        spec = ObjectiveSpec.make(**weights(alpha, impact0, rho0), w_clearance=settings.w_clearance)
+        spec = ObjectiveSpec.make(
+            **weights(alpha, force0, rho0, settings.force), w_clearance=settings.w_clearance
+        )
         say(f"weighting {k + 1}/{len(settings.alphas)}: alpha {alpha:.3f} ...")
         t1 = time.perf_counter()
         loop = LoopSettings(learning_rate=settings.lr, max_iters=settings.iters, patience=settings.iters)
@@ -391,8 +417,13 @@ def run_front(settings: FrontSettings, out: Path, stream=None) -> dict:
             alpha=alpha, z=np.asarray(res.z).tolist(), iterations=len(res.history), stop=res.stop_reason
         )
         ev = res.evaluation
+        w_z = float(par.params(jnp.asarray(res.z, jnp.float64), base).weight())
         pt |= dict(
-            impact=float(ev.impact), rho=float(ev.gait.spectral_radius), impact_rel=float(ev.impact) / impact0
+            impact=float(ev.impact),
+            rho=float(ev.gait.spectral_radius),
+            impact_rel=float(ev.impact) / impact0,
+            rigid=float(ev.rigid) * w_z,
+            rigid_rel=float(ev.rigid) * w_z / (rigid0 * weight),
         )
         pt["optimisation_s"] = time.perf_counter() - t1
         if settings.verify:
@@ -420,11 +451,19 @@ def _f(v, fmt):
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
 
 
+def optimised_force(front: dict) -> str:
+    """The force axis a front optimised (fronts written before the setting: the impact)."""
+    return front.get("settings", {}).get("force", "impact")
+
+
 def front_table(front: dict) -> str:
-    """Markdown table of the front: one row per point, Table I first."""
+    """Markdown table of the front: one row per point, Table I first; the optimised force first."""
+    rigid_first = optimised_force(front) == "rigid"
+    cols = ["rigid-comparable force [N] (vs Table I)", "impact [W] (vs Table I)"]
+    cols[0 if rigid_first else 1] += ", optimised"
+    cols = cols if rigid_first else cols[::-1]
     head = (
-        "| design | alpha | b1, b2, b3, b4 [mm] | impact [W] (vs Table I) "
-        "| rigid-comparable force [N] (vs Table I) | spectral radius "
+        f"| design | alpha | b1, b2, b3, b4 [mm] | {cols[0]} | {cols[1]} | spectral radius "
         "| shallowest stable [deg] | how the gait is lost | shallowest slope walked (protocol) [deg] "
         "| time [s] |"
     )
@@ -440,14 +479,24 @@ def front_table(front: dict) -> str:
         imp = f"{p['impact']:.4f} ({100 * (rel - 1):+.2f} %)" if rel is not None else f"{p['impact']:.4f}"
         rr = p.get("rigid_rel")
         rigid = _f(p.get("rigid"), ".1f") + (f" ({100 * (rr - 1):+.1f} %)" if rr is not None else "")
+        forces = f"{rigid} | {imp}" if rigid_first else f"{imp} | {rigid}"
         bd = _f(p.get("boundary_deg"), ".2f")
         if p.get("boundary_next_deg") is not None:
             bd += f" (not at {p['boundary_next_deg']:.2f})"
         lines.append(
-            f"| {name} | {_f(p.get('alpha'), '.3f')} | {b} | {imp} | {rigid} | {p['rho']:.4f} | {bd} "
+            f"| {name} | {_f(p.get('alpha'), '.3f')} | {b} | {forces} | {p['rho']:.4f} | {bd} "
             f"| {p.get('how') or p.get('failure') or '-'} | {_f(p.get('last_walked_deg'), '.2f')} "
             f"| {_f(p.get('total_s'), '.0f')} |"
         )
+    checked = [p for _, p in rows if p.get("rigid") and p.get("rigid_check")]
+    if checked:
+        dev = max(abs(p["rigid"] / p["rigid_check"] - 1) for p in checked)
+        lines += [
+            "",
+            "The rigid-comparable force (a 5 ms plastic walk from the touchdown section) against the same "
+            "force walked independently from mid-swing (`jaxwalk.impact.gait_rigid_force`): within "
+            f"{100 * dev:.2f} % on all {len(checked)} verified designs.",
+        ]
     s = front.get("summary")
     if s:
 
@@ -465,8 +514,9 @@ def front_table(front: dict) -> str:
 
 
 def plot_front(front: dict, path) -> None:
-    """Impact objective and rigid-comparable force (relative to Table I) against the measured stability
-    boundary, Table I marked (small PNG; the second panel only where the points have that force)."""
+    """Rigid-comparable force and compliant impact peak (relative to Table I) against the measured
+    stability boundary, Table I marked, the optimised force first (small PNG; the rigid panel only
+    where the points have that force)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -474,9 +524,10 @@ def plot_front(front: dict, path) -> None:
 
     pts = [p for p in front["points"] if p.get("boundary_deg") is not None]
     ti = front["table_i"]
-    panels = [("impact_rel", "impact objective vs Table I [%]")]
+    panels = [("impact_rel", "compliant impact peak vs Table I [%]")]
     if any(p.get("rigid_rel") is not None for p in pts):
-        panels.append(("rigid_rel", "rigid-comparable force (2 ms) vs Table I [%]"))
+        rigid = ("rigid_rel", "rigid-comparable force (2 ms) vs Table I [%]")
+        panels = [rigid] + panels if optimised_force(front) == "rigid" else panels + [rigid]
     fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 3.8), dpi=100, squeeze=False)
     cmap = plt.get_cmap("viridis")
     for ax, (key, label) in zip(axes[0], panels, strict=True):
@@ -497,7 +548,7 @@ def plot_front(front: dict, path) -> None:
                 zorder=3,
                 label="optimised design (bar: to the first unstable slope)",
             )
-            fig.colorbar(sc, ax=ax, label="alpha (0: impact only, 1: spectral radius only)")
+            fig.colorbar(sc, ax=ax, label="alpha (0: force only, 1: spectral radius only)")
         if ti.get("boundary_deg") is not None:
             ax.plot([ti["boundary_deg"]], [0.0], "r*", ms=14, label="Table I", zorder=4)
             ax.axhline(0.0, color="r", lw=0.5)

@@ -100,6 +100,7 @@ def record(it: int, z, ev: Evaluation, elapsed: float, lr: float) -> dict:
         objective=float(ev.objective),
         impact=float(ev.impact),
         impact_max=float(ev.impact_max),
+        rigid=float(ev.rigid),
         rho=float(ev.rho),
         penalty=float(ev.penalty),
         clearance=float(ev.clearance),
@@ -124,6 +125,7 @@ def _progress(rec: dict, n: int, stream):
     bar = "#" * done + "." * (bar_len - done)
     print(
         f"[{bar}] {rec['iter'] + 1}/{n} J {rec['objective']:.5f} impact {rec['impact']:.4f} W "
+        f"rigid {rec.get('rigid', float('nan')):.4f} W "
         f"rho {rec['rho']:.4f} clearance {rec['clearance'] * 1e3:.4f} mm |g| {rec['grad_norm']:.2e} "
         f"b1..b4 {mm} mm ({rec['elapsed_s']:.0f} s)",
         file=stream,

@@ -22,28 +22,37 @@ x*(p(z)) of :func:`jaxwalk.periodic.periodic_gait` (a fixed point of the touchdo
   touchdown against the grid), while the log-sum-exp exceeds the sampled maximum by only ~2 T. The
   spike's height is a property of the compliant contact (it grows without bound as k_ground -> inf),
   so designs are compared at fixed contact parameters.
+- **rigid-comparable force** (a'): the striking foot's normal force ``RIGID_DELAY`` (2 ms) after the
+  heel strike on a plastic stiff contact (k 1e10 N/m^1.5, c 1000 s/m), in body weights: the force a
+  rigid, perfectly plastic model (the paper's) reports after the impact, which the compliant spike of
+  (a) is not (it grows without bound with the stiffness, and over the stored front the two rank the
+  designs in opposite orders). :func:`jaxwalk.impact.section_rigid_force` walks it from x* itself in
+  fixed steps phase-locked to the strike (smooth in the design); weighted by ``w_rigid`` (the trade-off
+  front's force axis), reported always.
 - **efficiency** (b): COT = sin|slope| on every passive periodic gait, so a design is more efficient
   if it walks stably on a shallower slope. The proxy (the issue's fallback) is the spectral radius
   rho = max |lambda_i| of the step map's Jacobian J at the design slope: a smaller rho keeps the gait
   stable further towards flat ground. (Locating the slope where rho = 1 and differentiating it
   implicitly would need a continuation in slope inside every evaluation: several periodic gaits per
   iteration instead of one.)
-- **combined** (c): ``w_impact * impact + w_efficiency * rho + w_stability * relu(rho - rho_max)^2
-  + w_clearance * relu(clearance_min - clearance)^2`` (clearance in mm); the first penalty keeps the
-  optimiser away from the stability boundary, the second keeps the swing foot off the ground: the
-  swing-foot clearance is the smooth minimum height of the swing foot while it passes the stance
-  foot (:func:`jaxwalk.step_map.swing_clearance`, on the step from x*). *Why*: without it the first
-  full run traded clearance for impact (41 um -> 3 um, with iterates at -26 um: the foot passing
-  below ground with its contact gated off) and its optimum lost the periodic gait at a steeper slope
-  than Table I; the spectral radius did not see it coming. Geometric feasibility needs no penalty:
-  :mod:`optimize.params` maps every z into assembling linkages.
+- **combined** (c): ``w_impact * impact + w_rigid * rigid + w_efficiency * rho
+  + w_stability * relu(rho - rho_max)^2 + w_clearance * relu(clearance_min - clearance)^2``
+  (clearance in mm); the first penalty keeps the optimiser away from the stability boundary, the second
+  keeps the swing foot off the ground: the swing-foot clearance is the smooth minimum height of the
+  swing foot while it passes the stance foot (:func:`jaxwalk.step_map.swing_clearance`, on the step
+  from x*). *Why*: without it the first full run traded clearance for impact (41 um -> 3 um, with
+  iterates at -26 um: the foot passing below ground with its contact gated off) and its optimum lost
+  the periodic gait at a steeper slope than Table I; the spectral radius did not see it coming.
+  Geometric feasibility needs no penalty: :mod:`optimize.params` maps every z into assembling linkages.
 
 **Gradients** (:func:`evaluate` with ``grad=True``): forward-mode passes only, never a reverse pass
 through a rollout. Every Newton iteration is one pass of the step with 14 tangents
 (:func:`_newton_with_tangents`, :func:`_map_tangents`: the 10 unit directions of x and the 4 design
 directions of p), so the converged iteration gives J = dP/dx at x*, ``P_p = dP/dp dp/dz`` and the
 impact's and clearance's derivatives; ``dx*/dz = (I - J)^-1 P_p`` (the IFT); the impact's and
-clearance's tangents along (dx*, dp) are then linear combinations. The spectral radius' tangent is
+clearance's tangents along (dx*, dp) are then linear combinations. The rigid-comparable force's
+tangents are one more forward pass with 4 tangents (dx*_j, dp_j) through its 5 ms plastic walk, a
+program of its own (:func:`_rigid_program`). The spectral radius' tangent is
 ``d|lambda| = Re(conj(lambda) w^H dJ v) / |lambda|`` (v, w^H: right / left eigenvectors with w^H v = 1),
 where ``dJ v`` along a design direction is a second directional derivative of P. It is taken as a
 central difference of the first-order product ``J v`` (2 tangents, Re v and Im v) at the 8 points
@@ -71,6 +80,7 @@ import numpy as np
 
 from jaxwalk import continuation, periodic
 from jaxwalk import step_map as sm
+from jaxwalk.impact import section_rigid_force
 from jaxwalk.limit_cycle import floquet_multipliers, newton
 from jaxwalk.params import WalkerConfig, WalkerParams
 from jaxwalk.periodic import PeriodicGait, periodic_gait
@@ -91,6 +101,7 @@ class ObjectiveSpec:
 
     Attributes:
         w_impact: weight of the impact term (smooth peak normal force [body weights]).
+        w_rigid: weight of the rigid-comparable force [body weights] (0: reported, not optimised).
         w_efficiency: weight of the spectral radius at the design slope.
         w_stability: weight of the penalty ``relu(rho - rho_max)^2``.
         rho_max: spectral radius above which the penalty acts [-].
@@ -104,6 +115,7 @@ class ObjectiveSpec:
     """
 
     w_impact: jax.Array = 1.0
+    w_rigid: jax.Array = 0.0
     w_efficiency: jax.Array = 1.0
     w_stability: jax.Array = 100.0
     rho_max: jax.Array = 0.9
@@ -126,13 +138,15 @@ class Evaluation:
 
     Attributes:
         objective: combined objective [-]; impact: smooth peak (log-sum-exp) [body weights];
-        impact_max: largest sampled normal force in the window [body weights]; rho: spectral radius [-];
+        impact_max: largest sampled normal force in the window [body weights]; rigid: the
+        rigid-comparable force [body weights] (:func:`jaxwalk.impact.section_rigid_force`, NaN if its
+        plastic walk has no strike); rho: spectral radius [-];
         penalty: the penalty terms (stability + clearance) [-]; clearance: the swing foot's smooth
         minimum height mid-swing [m] (:func:`jaxwalk.step_map.swing_clearance`).
         gait: the :class:`jaxwalk.periodic.PeriodicGait` (its ``x`` warm-starts the next evaluation).
         links: b1..b4 [m] (4,); theta_bt [rad].
         ok: the gait converged and every value is finite.
-        grad: d objective / dz (4,) (NaN when not requested); grad_impact, grad_rho,
+        grad: d objective / dz (4,) (NaN when not requested); grad_impact, grad_rigid, grad_rho,
         grad_clearance: the parts (4,) (grad_clearance in m per unit z).
         dx_dz: d x* / dz (4, 10) (NaN when not requested): predicts the next design's gait.
     """
@@ -140,6 +154,7 @@ class Evaluation:
     objective: jax.Array
     impact: jax.Array
     impact_max: jax.Array
+    rigid: jax.Array
     rho: jax.Array
     penalty: jax.Array
     clearance: jax.Array
@@ -149,6 +164,7 @@ class Evaluation:
     ok: jax.Array
     grad: jax.Array
     grad_impact: jax.Array
+    grad_rigid: jax.Array
     grad_rho: jax.Array
     grad_clearance: jax.Array
     dx_dz: jax.Array
@@ -173,11 +189,13 @@ def impact_of_gait(x, p: WalkerParams, config: WalkerConfig, spec: ObjectiveSpec
     return impact_of_record(sm.step_record(x, p, config, strike_samples=IMPACT_STEPS), p, spec)
 
 
-def combine(impact, rho, clearance, spec: ObjectiveSpec):
-    """(objective, penalty) of the combined objective (c); clearance in m."""
+def combine(impact, rho, clearance, spec: ObjectiveSpec, rigid=0.0):
+    """(objective, penalty) of the combined objective (c); clearance in m. An unweighted rigid
+    force (``w_rigid`` 0) is left out, NaN or not."""
     deficit_mm = jax.nn.relu(spec.clearance_min - clearance) * 1e3
     penalty = spec.w_stability * jax.nn.relu(rho - spec.rho_max) ** 2 + spec.w_clearance * deficit_mm**2
-    return spec.w_impact * impact + spec.w_efficiency * rho + penalty, penalty
+    rigid_term = jnp.where(spec.w_rigid == 0, 0.0, spec.w_rigid * rigid)
+    return spec.w_impact * impact + rigid_term + spec.w_efficiency * rho + penalty, penalty
 
 
 # --- the plain objectives (pure functions of the design) ---------------------------------------
@@ -192,6 +210,14 @@ def impact_objective(z, x0, base: WalkerParams, par: Parametrization, config: Wa
     p = par.params(z, base)
     gait = periodic_gait(x0, p, config)
     return impact_of_gait(gait.x, p, config, spec)[0]
+
+
+def rigid_objective(z, x0, base: WalkerParams, par: Parametrization, config: WalkerConfig):
+    """Objective (a'): the rigid-comparable heel-strike force [body weights] on the periodic gait of
+    design ``z`` (:func:`jaxwalk.impact.section_rigid_force`). Differentiable by ``jax.jvp``."""
+    p = par.params(z, base)
+    gait = periodic_gait(x0, p, config)
+    return section_rigid_force(gait.x, p, config)["force"] / p.weight()
 
 
 def efficiency_objective(z, x0, base: WalkerParams, par: Parametrization, config: WalkerConfig):
@@ -383,6 +409,7 @@ def _evaluate(
         objective=nan,
         impact=imp,
         impact_max=imp_max,
+        rigid=nan,
         rho=rho,
         penalty=nan,
         clearance=clear,
@@ -392,6 +419,7 @@ def _evaluate(
         ok=jnp.asarray(False),
         grad=jnp.full(N_DESIGN, jnp.nan),
         grad_impact=d_imp,
+        grad_rigid=jnp.full(N_DESIGN, jnp.nan),
         grad_rho=d_rho,
         grad_clearance=d_clear,
         dx_dz=dx,
@@ -403,13 +431,17 @@ def _weigh(ev: Evaluation, spec: ObjectiveSpec) -> Evaluation:
     """``ev`` with the combined objective, its penalty, its gradient and ``ok`` under the weights of
     ``spec``, from the parts (impact, rho, clearance and their gradients), which do not depend on
     them."""
-    obj, penalty = combine(ev.impact, ev.rho, ev.clearance, spec)
-    # the combined objective is a scalar function of (impact, rho, clearance): chain rule by a jvp
+    obj, penalty = combine(ev.impact, ev.rho, ev.clearance, spec, ev.rigid)
+    # the combined objective is a scalar function of (impact, rho, clearance, rigid): chain rule by a
+    # jvp (an unweighted rigid force's tangent is dropped, NaN or not)
+    d_rigid = jnp.where(spec.w_rigid == 0, 0.0, ev.grad_rigid)
     d_obj = jax.vmap(
-        lambda a, b, c: jax.jvp(
-            lambda i, r, cl: combine(i, r, cl, spec)[0], (ev.impact, ev.rho, ev.clearance), (a, b, c)
+        lambda a, b, c, d: jax.jvp(
+            lambda i, r, cl, rg: combine(i, r, cl, spec, rg)[0],
+            (ev.impact, ev.rho, ev.clearance, ev.rigid),
+            (a, b, c, d),
         )[1]
-    )(ev.grad_impact, ev.grad_rho, ev.grad_clearance)
+    )(ev.grad_impact, ev.grad_rho, ev.grad_clearance, d_rigid)
     ok = ev.gait.converged & jnp.isfinite(obj) & jnp.isfinite(ev.rho) & jnp.isfinite(ev.clearance)
     return dataclasses.replace(ev, objective=obj, penalty=penalty, grad=d_obj, ok=ok)
 
@@ -464,6 +496,36 @@ class EvaluationCache:
         return len(self._store)
 
 
+def _rigid_tangents(z, x, dx, base, par: Parametrization, config: WalkerConfig):
+    """The rigid-comparable force [body weights] at the section state ``x`` of design ``z`` and its
+    derivatives along ``(dx[j], e_j)`` (4,): one forward pass with 4 tangents."""
+
+    def force(xx, zz):
+        p = par.params(zz, base)
+        return section_rigid_force(xx, p, config)["force"] / p.weight()
+
+    value, tangents = jax.vmap(lambda a, b: jax.jvp(force, (x, z), (a, b)), out_axes=(None, 0))(
+        dx, jnp.eye(N_DESIGN, dtype=x.dtype)
+    )
+    return value, tangents
+
+
+@functools.cache
+def _rigid_program(par: Parametrization, config: WalkerConfig):
+    """The jitted :func:`_rigid_tangents` (one program for values and gradients: the value-only one
+    would be a second compile, 14 s against this one's 60 s, to save 0.13 s per call)."""
+    return jax.jit(functools.partial(_rigid_tangents, par=par, config=config))
+
+
+def _with_rigid(ev: Evaluation, z, base, par: Parametrization, config: WalkerConfig, grad: bool):
+    """``ev`` with the rigid-comparable force (and its gradient when ``grad``) filled in, re-weighed."""
+    x = ev.gait.x
+    dx = ev.dx_dz if grad else jnp.zeros((N_DESIGN, x.shape[0]), x.dtype)
+    value, d = _rigid_program(par, config)(z, x, dx, base)
+    ev = dataclasses.replace(ev, rigid=value, grad_rigid=d if grad else jnp.full(N_DESIGN, jnp.nan))
+    return ev
+
+
 @functools.cache
 def _jitted_params(par: Parametrization):
     return jax.jit(par.params)
@@ -515,6 +577,7 @@ def evaluate(
         # compiles), then the step record and the objectives at it
         gait = periodic.jitted_solver(config)(x0, _jitted_params(par)(z, base))
         ev = _jitted(par, config, False, False)(z, gait, base, spec)
+    ev = _weigh_jit(_with_rigid(ev, z, base, par, config, grad), spec)
     if cache is not None:
         cache.put(key, ev)
     return ev

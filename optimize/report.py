@@ -137,6 +137,7 @@ def verify(
         cot=float(gait.cot),
         impact=float(ev.impact),
         impact_max=float(ev.impact_max),
+        rigid=float(ev.rigid),
         objective=float(ev.objective),
         clearance_soft=float(ev.clearance),
         x=np.asarray(gait.x).tolist(),
@@ -207,6 +208,7 @@ def comparison_table(table_i: dict, optimum: dict) -> str:
         row("theta_bt [deg]", "theta_bt_deg", ".2f"),
         row("impact objective: smooth peak F_n [W]", "impact", ".4f"),
         row("sampled peak F_n, 50 ms after touchdown [W]", "impact_max", ".4f"),
+        row("rigid-comparable force, 2 ms after the strike [W]", "rigid", ".4f"),
         row("GRF raw peak (all stages) [N]", "grf_raw", ".1f", sub="descriptors"),
         row("GRF loading peak [N]", "grf_loading", ".1f", sub="descriptors"),
         row("spectral radius at the design slope", "rho", ".4f"),
@@ -249,6 +251,8 @@ def plot_convergence(history: list[dict], path) -> None:
     fig, ax = plt.subplots(1, 3, figsize=(10, 3), dpi=90)
     ax[0].plot(it, [h["objective"] for h in ok], "o-", label="objective")
     ax[0].plot(it, [h["impact"] for h in ok], "s--", label="impact [W]")
+    if any(math.isfinite(h.get("rigid", math.nan)) for h in ok):
+        ax[0].plot(it, [h.get("rigid", math.nan) for h in ok], "v--", label="rigid-comparable [W]")
     ax[0].plot(it, [h["rho"] for h in ok], "^--", label="spectral radius")
     ax[0].set_xlabel("iteration")
     ax[0].legend(fontsize=7)

@@ -34,12 +34,14 @@ def _row(b, impact, rho, loss, walked=-0.3):
 
 
 def test_weights_scale_both_terms_by_table_i():
-    w = front.weights(0.25, impact0=4.0, rho0=0.5)
-    assert w == dict(w_impact=0.75 / 4.0, w_efficiency=0.25 / 0.5)
+    w = front.weights(0.25, force0=4.0, rho0=0.5)  # the rigid-comparable force by default
+    assert w == dict(w_impact=0.0, w_rigid=0.75 / 4.0, w_efficiency=0.25 / 0.5)
+    w = front.weights(0.25, force0=4.0, rho0=0.5, force="impact")
+    assert w == dict(w_impact=0.75 / 4.0, w_rigid=0.0, w_efficiency=0.25 / 0.5)
     # at Table I every weighting's objective (without penalties) is 1
     for a in front.DEFAULT_ALPHAS:
         w = front.weights(a, 4.0, 0.5)
-        assert w["w_impact"] * 4.0 + w["w_efficiency"] * 0.5 == pytest.approx(1.0)
+        assert (w["w_impact"] + w["w_rigid"]) * 4.0 + w["w_efficiency"] * 0.5 == pytest.approx(1.0)
     assert (
         front.DEFAULT_ALPHAS[0] == 0.0 and front.DEFAULT_ALPHAS[-1] == 1.0 and len(front.DEFAULT_ALPHAS) == 8
     )
@@ -95,11 +97,12 @@ def _front():
     def pt(alpha, impact, bd, rigid):
         row = _row((0.018, 0.019, 0.0077, 0.018), impact, 0.4, dict(slope_deg=None, last_stable_deg=bd))
         row["refined"] = dict(stable_deg=bd, unstable_deg=bd + 0.01, how="NS")
-        row["rigid"] = dict(force=rigid)
+        row["rigid_n"] = rigid
+        row["rigid_check"] = dict(force=rigid / (1.002 if rigid < 100 else 1.0))  # the independent walk
         return front._point(row, 4.0, 100.0) | {"alpha": alpha, "total_s": 10.0}
 
     return dict(
-        settings=dict(slope_deg=-0.4),
+        settings=dict(slope_deg=-0.4, force="rigid"),
         table_i=pt(None, 4.0, -0.28, 100.0) | {"alpha": None},
         points=[
             pt(0.0, 3.9, -0.29, 120.0),
@@ -134,12 +137,18 @@ def test_table_and_figure(tmp_path):
     f["summary"] = front.summary(f)
     text = front.front_table(f)
     lines = text.splitlines()
-    assert lines[0].startswith("| design | alpha | b1, b2, b3, b4 [mm]")
+    head = "| design | alpha | b1, b2, b3, b4 [mm] | rigid-comparable force [N] (vs Table I), optimised |"
+    assert lines[0].startswith(head)
     assert "| Table I |" in lines[2] and "18.00, 19.00, 7.70, 18.00" in lines[2]
     assert "-2.50 %" in text and "fell" in text and "Beats Table I on both axes: alpha 0.500." in text
     assert "| 80.0 (-20.0 %) |" in lines[5] and "| 100.0 (+0.0 %) |" in lines[2]
     assert "rigid-comparable force as the force axis: beats Table I on both: alpha 1.000" in text
     assert all(line.count("|") == lines[0].count("|") for line in lines[:7])
+    assert "`jaxwalk.impact.gait_rigid_force`): within 0.20 % on all 4 verified designs" in text
+    # a front that optimised the compliant peak (and one written before the setting) puts it first
+    f["settings"]["force"] = "impact"
+    head = "| design | alpha | b1, b2, b3, b4 [mm] | impact [W] (vs Table I), optimised"
+    assert front.front_table(f).startswith(head)
     front.plot_front(f, tmp_path / "front.png")
     assert (tmp_path / "front.png").stat().st_size < 200_000
 
@@ -154,6 +163,7 @@ def test_table_and_figure(tmp_path):
         (dict(walk_steps=2.5), "walk_steps"),
         (dict(slopes_deg=()), "slopes_deg"),
         (dict(lr=0.0), "lr"),
+        (dict(force="peak"), "force"),
     ],
 )
 def test_bad_settings_are_named(kw, match):
@@ -177,9 +187,9 @@ def test_cli_rejects_bad_flags_before_simulating(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_a_short_front_runs_end_to_end(tmp_path):
-    """Two weightings (impact only, spectral radius only), two Adam iterations each, verified on two
-    slopes with 3-step protocol walks: every output written, each weighting lowers its own
-    objective, and the table and summary are those of the points."""
+    """Two weightings (rigid-comparable force only, spectral radius only), two Adam iterations each,
+    verified on two slopes with 3-step protocol walks: every output written, each weighting lowers
+    its own objective, and the table and summary are those of the points."""
     from jaxwalk.io import enable_compilation_cache
 
     enable_compilation_cache()
@@ -198,12 +208,14 @@ def test_a_short_front_runs_end_to_end(tmp_path):
         assert [h["ok"] for h in log] == [True, True]
         assert log[1]["objective"] < log[0]["objective"] == pytest.approx(1.0, abs=1e-9)
         assert p["boundary_deg"] is not None and p["walk_steps"] == 3
-    impact_only, rho_only = f["points"]
-    assert impact_only["impact"] < ti["impact"] and rho_only["rho"] < ti["rho"]
-    # the rigid-comparable force of every verified gait (a plastic stiff contact: tens of N at 2 ms)
+    force_only, rho_only = f["points"]
+    assert force_only["rigid"] < ti["rigid"] and rho_only["rho"] < ti["rho"]
+    # the rigid-comparable force of every verified gait (a plastic stiff contact: tens of N at 2 ms),
+    # the objective's 5 ms walk from the section within 1 % of the independent walk from mid-swing
     for p in [ti, *f["points"]]:
-        assert "failure" not in p["verification"]["rigid"], p["verification"]["rigid"]
+        assert "failure" not in p["verification"]["rigid_check"], p["verification"]["rigid_check"]
         assert 20.0 < p["rigid"] < 300.0, p["rigid"]
+        assert p["rigid"] == pytest.approx(p["rigid_check"], rel=1e-2)
     assert np.isfinite(ti["impact"]) and ti["impact_rel"] == pytest.approx(1.0)
 
 
@@ -229,11 +241,14 @@ def test_run_front_shares_evaluations_and_verifies_each_design_once(monkeypatch,
 
     import jax.numpy as jnp
 
+    from jaxwalk.presets import default_params
     from optimize import loop, objectives, report
 
     x0 = np.linspace(0.0, 0.9, 10)
     gait = types.SimpleNamespace(x=jnp.asarray(x0), spectral_radius=jnp.asarray(0.4))
-    ev0 = types.SimpleNamespace(ok=jnp.asarray(True), impact=jnp.asarray(4.0), gait=gait)
+    ev0 = types.SimpleNamespace(
+        ok=jnp.asarray(True), impact=jnp.asarray(4.0), rigid=jnp.asarray(1.5), gait=gait
+    )
     monkeypatch.setattr(objectives, "followed_guess", lambda *a, **k: x0)
     monkeypatch.setattr(objectives, "evaluate", lambda *a, **k: ev0)
     caches, verified = [], []
@@ -244,13 +259,14 @@ def test_run_front_shares_evaluations_and_verifies_each_design_once(monkeypatch,
         caches.append(cache)
         alpha = float(spec.w_efficiency) * 0.4
         log_path.write_text("{}\n")
-        ev = types.SimpleNamespace(impact=jnp.asarray(4.0 - alpha), gait=gait)
+        ev = types.SimpleNamespace(impact=jnp.asarray(4.0 - alpha), rigid=jnp.asarray(1.5 - alpha), gait=gait)
         return loop.Result(np.asarray(ends[round(alpha, 6)]), ev, [{}], "budget", 1.0)
 
     def verify(z, base, par, config, x, *, spec, n_steps, slopes_deg, stream):
         verified.append(np.asarray(z).tolist())
         loss = dict(last_stable_deg=-0.3, how="NS")
         row = _row((0.018, 0.019, 0.0077, 0.018), 4.0 + float(np.sum(z)), 0.4, loss)
+        row["rigid"] = 1.5 + float(np.sum(z))  # [body weights]
         return row | dict(clearance_soft=1e-3, continuation=[], objective=-1.0, x=x0.tolist(), period=0.8)
 
     rigid_calls = []
@@ -273,10 +289,13 @@ def test_run_front_shares_evaluations_and_verifies_each_design_once(monkeypatch,
     p05, p1 = f["points"][2], f["points"][3]
     assert p1["verification"].get("shared") and not p05["verification"].get("shared")
     assert p1["b_mm"] == p05["b_mm"] and p1["impact"] == p05["impact"]
-    # the rigid-comparable force: once per verified design, from its gait, relative to Table I's
+    # the rigid-comparable force: the verification's, in N, relative to Table I's; its independent
+    # check walked once per verified design, from its gait
+    w = float(default_params(-0.4).weight())
+    assert f["table_i"]["rigid"] == pytest.approx(1.5 * w) and f["table_i"]["rigid_rel"] == pytest.approx(1.0)
+    assert p05["rigid"] == pytest.approx(0.5 * w) and p05["rigid_rel"] == pytest.approx(0.5 / 1.5)
     assert len(rigid_calls) == 4 and rigid_calls[0] == x0.tolist()
-    assert f["table_i"]["rigid"] == 90.0 and f["table_i"]["rigid_rel"] == pytest.approx(1.0)
-    assert p05["rigid"] == 60.0 and p05["rigid_rel"] == pytest.approx(60.0 / 90.0)
+    assert f["table_i"]["rigid_check"] == 90.0 and p05["rigid_check"] == 60.0
     assert p1["rigid"] == p05["rigid"]
     # alpha 1: the objective of the shared row re-weighed, rho / rho_TI = 1 (Table I's 0.4)
     assert p1["verification"]["objective"] == pytest.approx(1.0)

@@ -10,6 +10,7 @@ value-and-gradient program compiles for ~10 min on the 2-core CPU; docs/optimize
 """
 
 import argparse
+import dataclasses
 import json
 import math
 import types
@@ -165,6 +166,7 @@ def _fake_evaluation(z, ok=True):
         objective=jnp.asarray(obj),
         impact=jnp.asarray(obj - 0.5),
         impact_max=jnp.asarray(obj - 0.6),
+        rigid=jnp.asarray(1.8),
         rho=jnp.asarray(0.5),
         penalty=jnp.asarray(0.0),
         clearance=jnp.asarray(4e-5),
@@ -174,6 +176,7 @@ def _fake_evaluation(z, ok=True):
         ok=jnp.asarray(ok),
         grad=jnp.asarray(2 * (z - z_opt)),
         grad_impact=jnp.asarray(2 * (z - z_opt)),
+        grad_rigid=jnp.zeros(4),
         grad_rho=jnp.zeros(4),
         grad_clearance=jnp.zeros(4),
         dx_dz=jnp.zeros((4, 10)),
@@ -199,6 +202,7 @@ def _parts_evaluation(z, x0, spec):
         objective=jnp.asarray(jnp.nan),
         impact=4.0 + jnp.sum(z**2) + spec.temperature,
         impact_max=jnp.asarray(4.0),
+        rigid=jnp.asarray(jnp.nan),  # filled in by the rigid-force program
         rho=0.4 + 0.1 * z[0],
         penalty=jnp.asarray(jnp.nan),
         clearance=jnp.asarray(1e-3),
@@ -208,6 +212,7 @@ def _parts_evaluation(z, x0, spec):
         ok=jnp.asarray(False),
         grad=jnp.full(4, jnp.nan),
         grad_impact=2 * z,
+        grad_rigid=jnp.full(4, jnp.nan),
         grad_rho=jnp.asarray([0.1, 0.0, 0.0, 0.0]),
         grad_clearance=jnp.zeros(4),
         dx_dz=jnp.zeros((4, 10)),
@@ -231,20 +236,32 @@ def test_evaluation_cache_reuses_the_parts_and_reweighs_them(monkeypatch):
     monkeypatch.setattr(objectives, "_jitted", jitted)
     monkeypatch.setattr(objectives, "_jitted_params", lambda par: lambda z, base: None)
     monkeypatch.setattr(objectives.periodic, "jitted_solver", solver)
+    # the rigid-comparable force's program: a value and its tangents along (dx*, e_j)
+    rigid = lambda par, config: lambda z, x, dx, base: (1.5 + jnp.sum(z), jnp.ones(4))  # noqa: E731
+    monkeypatch.setattr(objectives, "_rigid_program", rigid)
     base = default_params(-0.4)
     cache = objectives.EvaluationCache()
     a = ObjectiveSpec.make(w_impact=1.0, w_efficiency=0.0)
-    b = ObjectiveSpec.make(w_impact=0.25, w_efficiency=2.0, w_clearance=0.0)
+    b = ObjectiveSpec.make(w_impact=0.25, w_rigid=0.5, w_efficiency=2.0, w_clearance=0.0)
     z, x0 = np.array([0.1, -0.2, 0.3, 0.0]), np.zeros(10)
     args = (base, None, WalkerConfig(knee="fourbar"))
     ev_a = objectives.evaluate(z, x0, base, a, *args[1:], grad=True, cache=cache)
     ev_b = objectives.evaluate(z, x0, base, b, *args[1:], grad=True, cache=cache)
     assert (len(calls), cache.hits, cache.misses) == (1, 1, 1)
-    direct = _parts_evaluation(z, x0, b)
-    for field in ("objective", "penalty", "grad", "impact", "rho", "ok"):
+    direct = objectives._weigh(
+        dataclasses.replace(_parts_evaluation(z, x0, b), rigid=1.5 + jnp.sum(z), grad_rigid=jnp.ones(4)), b
+    )
+    for field in ("objective", "penalty", "grad", "impact", "rigid", "rho", "ok"):
         np.testing.assert_array_equal(getattr(ev_b, field), getattr(direct, field), err_msg=field)
     assert float(ev_b.objective) != float(ev_a.objective)
-    np.testing.assert_allclose(ev_b.grad, 0.25 * 2 * z + 2.0 * np.array([0.1, 0, 0, 0]), rtol=1e-15)
+    assert float(ev_b.objective) == pytest.approx(
+        0.25 * float(ev_b.impact) + 0.5 * (1.5 + np.sum(z)) + 2.0 * float(ev_b.rho)
+    )
+    np.testing.assert_allclose(ev_b.grad, 0.25 * 2 * z + 0.5 + 2.0 * np.array([0.1, 0, 0, 0]), rtol=1e-15)
+    # an unweighted rigid force is left out, NaN or not
+    nan_rigid = dataclasses.replace(direct, rigid=jnp.asarray(jnp.nan), grad_rigid=jnp.full(4, jnp.nan))
+    unweighted = objectives._weigh(nan_rigid, a)
+    assert bool(unweighted.ok) and np.all(np.isfinite(unweighted.grad))
     misses = [
         (z + 1e-12, x0, a, True),  # another design
         (z, x0 + 1e-12, a, True),  # another guess
@@ -381,7 +398,8 @@ def fourbar():
 @pytest.fixture(scope="module")
 def gradient_check(fourbar):
     """Table I's evaluation with its gradient, and central differences of re-solved gaits at two
-    steps (16 solves): FD_STEP for the impact and the clearance, RHO_FD_STEP for rho."""
+    steps (16 solves): FD_STEP for the impact, the rigid-comparable force and the clearance,
+    RHO_FD_STEP for rho."""
     from optimize.objectives import evaluate
 
     base, config, par, spec, x0 = fourbar
@@ -389,7 +407,7 @@ def gradient_check(fourbar):
     ev = evaluate(z, x0, base, spec, par, config, grad=True)
     assert bool(ev.ok), failure_message(ev)
     fd = {}
-    for step, keys in ((FD_STEP, ("impact", "clearance")), (RHO_FD_STEP, ("rho",))):
+    for step, keys in ((FD_STEP, ("impact", "clearance", "rigid")), (RHO_FD_STEP, ("rho",))):
         for key in keys:
             fd[key] = []
         for e in np.eye(4):
@@ -415,6 +433,7 @@ def _check(grad, fd, rtol, floor):
     "key,grad,rtol,floor",
     [
         ("impact", "grad_impact", GRAD_RTOL, 1e-3),  # [body weights per unit z]
+        ("rigid", "grad_rigid", GRAD_RTOL, 1e-3),  # [body weights per unit z]
         ("rho", "grad_rho", RHO_RTOL, 1e-3),
         ("clearance", "grad_clearance", GRAD_RTOL, 1e-7),  # [m per unit z]
     ],
@@ -492,7 +511,9 @@ def test_verify_walks_the_design_slope_once(monkeypatch, slopes):
         speed=0.46,
         cot=0.017,
     )
-    ev = types.SimpleNamespace(gait=gait, impact=9.8, impact_max=9.7, objective=10.4, clearance=4e-5)
+    ev = types.SimpleNamespace(
+        gait=gait, impact=9.8, impact_max=9.7, rigid=1.8, objective=10.4, clearance=4e-5
+    )
     calls = []
 
     def fake_walk_slopes(p, config, sl, q0, qd0, n_steps):
