@@ -53,11 +53,13 @@ REFINE_STEP_DEG = 0.01
 #: on the same design, and two weightings may end on one (the verification's results move by far less
 #: than they are reported to: its boundaries are on a 0.01 deg grid)
 SAME_DESIGN_TOL = 1e-6
-#: weightings of the default front: impact only, spectral radius only, and six between them where the
-#: weighted optimum moves from one end to the other. Near Table I the two scaled objectives trade at a
-#: rate of about one for one, so J_alpha's minimiser crosses over near alpha = 0.5 (measured, 8 Adam
-#: iterations: alpha <= 0.429 ended at -9.4 to -9.7 % impact, alpha >= 0.571 at +6.7 to +7.0 %; 0.46,
-#: 0.50, 0.54 at -7.0, -0.2 and +6.6 %); evenly spaced alphas leave the middle empty.
+#: weightings of the default front: force only, spectral radius only, and six between them where the
+#: weighted optimum moves from one end to the other on the compliant impact peak (``force="impact"``).
+#: Near Table I its two scaled objectives trade at a rate of about one for one, so J_alpha's minimiser
+#: crosses over near alpha = 0.5 (measured, 8 Adam iterations: alpha <= 0.429 ended at -9.4 to -9.7 %
+#: impact, alpha >= 0.571 at +6.7 to +7.0 %; 0.46, 0.50, 0.54 at -7.0, -0.2 and +6.6 %); evenly spaced
+#: alphas leave the middle empty. On the rigid-comparable force there is no crossover: alphas 0, 0.25,
+#: 0.5, 0.75 and 1 all ended within 0.5 % of one design (-25.4 to -24.9 % force, rho 0.3769-0.3773).
 DEFAULT_ALPHAS = (0.0, 0.46, 0.48, 0.5, 0.52, 0.54, 0.57, 1.0)
 #: the force axes a front can optimise (:class:`FrontSettings`)
 FORCES = ("rigid", "impact")
@@ -451,6 +453,11 @@ def _f(v, fmt):
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
 
 
+def _pct(ratio: float, digits: int) -> str:
+    """``ratio - 1`` in signed percent, rounded (no "-0.0" for a ratio a rounding error below 1)."""
+    return format(round(100 * (ratio - 1), digits) + 0.0, f"+.{digits}f")
+
+
 def optimised_force(front: dict) -> str:
     """The force axis a front optimised (fronts written before the setting: the impact)."""
     return front.get("settings", {}).get("force", "impact")
@@ -476,9 +483,9 @@ def front_table(front: dict) -> str:
             continue
         b = ", ".join(f"{v:.2f}" for v in p["b_mm"]) if "b_mm" in p else "-"
         rel = p.get("impact_rel")
-        imp = f"{p['impact']:.4f} ({100 * (rel - 1):+.2f} %)" if rel is not None else f"{p['impact']:.4f}"
+        imp = f"{p['impact']:.4f} ({_pct(rel, 2)} %)" if rel is not None else f"{p['impact']:.4f}"
         rr = p.get("rigid_rel")
-        rigid = _f(p.get("rigid"), ".1f") + (f" ({100 * (rr - 1):+.1f} %)" if rr is not None else "")
+        rigid = _f(p.get("rigid"), ".1f") + (f" ({_pct(rr, 1)} %)" if rr is not None else "")
         forces = f"{rigid} | {imp}" if rigid_first else f"{imp} | {rigid}"
         bd = _f(p.get("boundary_deg"), ".2f")
         if p.get("boundary_next_deg") is not None:
