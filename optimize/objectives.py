@@ -550,6 +550,9 @@ def evaluate(
 ) -> Evaluation:
     """Evaluate design ``z`` on the periodic gait nearest ``x0`` (jitted, cached per par/config/grad).
 
+    Two programs: the gait with the impact, spectral radius and clearance (and their gradients), then
+    the rigid-comparable force at that gait (:func:`_rigid_program`, with its gradient along dx*/dz).
+
     Args:
         z: design (4,); x0: section-state guess (10,) (the previous design's ``gait.x``);
         base: the walker (its slope is the design slope); spec: weights; par: the parametrization;
