@@ -51,9 +51,9 @@ STIFF_NEWTON_ITERS = 10
 ALIGN_WIDTHS = 15.0
 #: fixed step [s] and number of steps of :func:`section_rigid_force` (5 ms: the strike comes 1.9-2.1 ms
 #: after the section on the designs seen, its force is read 2 ms later). Measured on Table I and the two
-#: ends of the stored front at -0.4 deg: steps of 2e-5, 1e-5 and 5e-6 s give the same 2 ms force to 1e-4
-#: of it, and the force agrees with :func:`gait_rigid_force`'s to 5e-4 (107.36 / 80.66 / 121.57 N
-#: against 107.37 / 80.65 / 121.62 N)
+#: ends of the compliant-peak front at -0.4 deg: steps of 2e-5, 1e-5 and 5e-6 s give the same 2 ms force
+#: to 1e-4 of it; with the phase lock the force agrees with :func:`gait_rigid_force`'s within 0.09 % on
+#: the nine designs of docs/optimize_front (Table I: 107.35 against 107.37 N)
 SECTION_STEP = 2e-5
 SECTION_STEPS = 260  # 5 ms and the alignment's few extra steps
 
