@@ -655,7 +655,13 @@ def failure_message(ev: Evaluation) -> str | None:
         return "the walker fell (no touchdown within the step map's horizon): no periodic gait"
     if not bool(g.converged):
         return f"Newton did not converge to a periodic gait (residual {float(g.residual):.2e} > 1e-11)"
+    finite = {k: np.isfinite(float(getattr(ev, k))) for k in ("impact", "rho", "clearance")}
+    if all(finite.values()) and not np.isfinite(float(ev.rigid)):
+        return (
+            "the rigid-comparable force is not finite: its plastic walk from the gait's touchdown "
+            "section found no heel strike within 3 ms, or fell (jaxwalk.impact.section_rigid_force)"
+        )
     return (
-        f"non-finite objective (impact {float(ev.impact)}, spectral radius {float(ev.rho)}, "
-        f"clearance {float(ev.clearance)})"
+        f"non-finite objective (impact {float(ev.impact)}, rigid-comparable force {float(ev.rigid)}, "
+        f"spectral radius {float(ev.rho)}, clearance {float(ev.clearance)})"
     )

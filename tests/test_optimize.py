@@ -310,6 +310,10 @@ def test_loop_rejects_failed_designs_and_gives_up_with_the_reason(monkeypatch):
 def test_failure_messages():
     assert failure_message(_fake_evaluation(np.zeros(4))) is None
     assert "fell" in failure_message(_fake_evaluation(np.zeros(4), ok=False))
+    # a converged gait whose weighted rigid-comparable force has no strike: said so
+    ev = _fake_evaluation(np.zeros(4))
+    ev = dataclasses.replace(ev, ok=jnp.asarray(False), rigid=jnp.asarray(jnp.nan))
+    assert "rigid-comparable force is not finite" in failure_message(ev)
 
 
 def _args(**kw):
