@@ -29,8 +29,8 @@ import numpy as np
 from jaxwalk.contact import ground_penetration
 from jaxwalk.events import CONTACT_THRESHOLD, heel_strikes
 from jaxwalk.kinematics import lowest_points
-from jaxwalk.simulate import FATAL, make_state, prepare, simulate_state_steps
-from jaxwalk.step_map import ALIGN_DONE, ALIGN_SHORT, full_state, smooth_config
+from jaxwalk.simulate import FATAL, make_state, prepare, simulate, simulate_state_steps, status_summary
+from jaxwalk.step_map import N_REDUCED, full_state, land_on_level, smooth_config
 from jaxwalk.walker import acceleration
 
 #: Hunt-Crossley damping of the plastic stiff-limit study [s/m]: restitution 0.003 at the heel's 0.39 m/s
@@ -48,7 +48,7 @@ RIGID_DELAY = 2e-3
 STIFF_NEWTON_ITERS = 10
 #: level of the striking foot's lowest point [pen widths] on which :func:`section_rigid_force`'s steps
 #: through the strike start (the stiff plastic contact's force there is ~1e-5 N)
-ALIGN_WIDTHS = 15.0
+STRIKE_LEVEL_WIDTHS = 15.0
 #: fixed step [s] and number of steps of :func:`section_rigid_force` (5 ms: the strike comes 1.9-2.1 ms
 #: after the section on the designs seen, its force is read 2 ms later). Measured on Table I and the two
 #: ends of the compliant-peak front at -0.4 deg: steps of 2e-5, 1e-5 and 5e-6 s give the same 2 ms force
@@ -150,7 +150,6 @@ def rigid_limit(
     from jaxwalk import presets
     from jaxwalk.initial import initial_state
     from jaxwalk.params import WalkerConfig
-    from jaxwalk.simulate import simulate, status_summary
 
     ks = [float(k) for k in ks]
     if not ks or not all(np.isfinite(k) and k > 0 for k in ks):
@@ -242,8 +241,6 @@ def gait_rigid_force(
             status).
     """
     from jaxwalk.initial import initial_state
-    from jaxwalk.simulate import make_state, simulate, status_summary
-    from jaxwalk.step_map import N_REDUCED, full_state
 
     x = np.asarray(x, dtype=float)
     if x.shape != (N_REDUCED,) or not np.all(np.isfinite(x)):
@@ -303,16 +300,16 @@ def section_rigid_force(
     walked ``n_steps`` fixed Radau steps of ``step``; the force is the striking foot's normal force
     ``delay`` after its strike (the crossing of ``CONTACT_THRESHOLD``, located log-linearly between
     steps: the force rises exponentially there), interpolated linearly between steps. The steps are
-    phase-locked to the strike: they land on the striking foot's level ``ALIGN_WIDTHS`` ground-smoothing
-    widths above the ground and run on from it (as :func:`jaxwalk.step_map.align_strike` does for the
-    knees), so the discretisation error and the interpolation are smooth functions of the design; on a
-    fixed grid, central differences at 1e-5 and 1e-4 missed the jvp by up to 7 % and 100 %. At the
-    section the trailing foot carries the compliant contact's load at the compliant penetration, a ~1e3x
-    overload on the stiff contact; the walker is lifted (y_h alone) so that the trailing foot's stiff
-    contact carries the same elastic force, which lifts the striking foot as much (~0.3 mm: its strike
-    comes 1.9-2.1 ms after the section on the designs seen, not ~0.6 ms). Shifting the trailing foot's
-    normal velocity to zero as well changed the force by < 1e-4 of it (measured), so the velocity is left
-    alone.
+    phase-locked to the strike: they land on the striking foot's level ``STRIKE_LEVEL_WIDTHS``
+    ground-smoothing widths above the ground and run on from it (as :func:`jaxwalk.step_map.align_strike`
+    does for the knees), so the discretisation error and the interpolation are smooth functions of the
+    design; on a fixed grid, central differences at 1e-5 and 1e-4 missed the jvp by up to 7 % and 100 %.
+    At the section the trailing foot carries the compliant contact's load at the compliant penetration, a
+    ~1e3x overload on the stiff contact; the walker is lifted (y_h alone) so that the trailing foot's
+    stiff contact carries the same elastic force, which lifts the striking foot as much (~0.3 mm: its
+    strike comes 1.9-2.1 ms after the section on the designs seen, not ~0.6 ms). Shifting the trailing
+    foot's normal velocity to zero as well changed the force by < 1e-4 of it (measured), so the velocity
+    is left alone.
 
     Pure and smooth in ``(x, p)`` (central differences at 1e-5 equal the jvp to ~1e-6, measured):
     ``jax.jvp`` gives its design derivatives. Kinks remain where the strike or the read time crosses a
@@ -336,19 +333,17 @@ def section_rigid_force(
     y_tr = lowest_points(q, p, knee)[1, 1]
     carried = p.k_ground * ground_penetration(y_tr, p) ** 1.5  # the trailing foot's elastic force
     q = q.at[1].add(_stiff_height(carried, pk) - y_tr)
-    y_level = ALIGN_WIDTHS * p.pen_width
+    y_level = STRIKE_LEVEL_WIDTHS * p.pen_width
     h = jnp.asarray(step, q.dtype)
 
     def step_size(s):
-        # the strike's steps start on a fixed level of the striking foot (as ``step_map.align_strike``
-        # does for the knees): the predicted time to it, aimed short, then ``s + h`` once within
-        # ALIGN_DONE, so the grid's phase against the strike is locked and the discretisation error is
-        # a smooth function of the design
+        # the strike's steps start on a fixed level of the striking foot (``step_map.align_strike``'s
+        # landing rule for the knees), so the grid's phase against the strike is locked and the
+        # discretisation error is a smooth function of the design
         y, vy = jax.jvp(lambda qq: lowest_points(qq, pk, knee)[0, 1], (s.q,), (s.qd,))
         falling = (vy < -1e-3) & (y > y_level)
         ahead = jnp.where(falling, (y - y_level) / jnp.where(falling, -vy, 1.0), 1.0)
-        aim = ahead * (1.0 - ALIGN_SHORT * jnp.minimum(ahead / h, 1.0))
-        return jnp.where(falling, jnp.where(ahead < ALIGN_DONE, ahead + h, jnp.minimum(h, aim)), h)
+        return jnp.where(falling, land_on_level(h, ahead, h), h)
 
     st = simulate_state_steps(pk, make_state(q, qd), cfg, n_steps, step_size, lambda a, b: jnp.asarray(False))
     f = jax.vmap(lambda qq, vv: acceleration(qq, vv, pk, cfg)[1]["grf"][0, 1])(st.q, st.qd)

@@ -203,9 +203,16 @@ def align_strike(h, th, thd, p: WalkerParams):
     closing = (thd < -KNEE_FAST) & (th > theta_a)
     # finite stand-ins off the closing branch: an inf there makes its tangents NaN (inf * 0)
     s = jnp.where(closing, (th - theta_a) / jnp.where(closing, -thd, 1.0), 1.0)
-    aim = s * (1.0 - ALIGN_SHORT * jnp.minimum(s / p.dt, 1.0))
-    h_k = jnp.where(s < ALIGN_DONE, s + h, jnp.minimum(h, aim))
+    h_k = land_on_level(h, s, p.dt)
     return jnp.where(jnp.any(closing), jnp.min(jnp.where(closing, h_k, 1.0)), h)
+
+
+def land_on_level(h, s, dt):
+    """Step ``h`` [s] shortened to land on a level predicted ``s`` [s] ahead (the landing rule of
+    :func:`align_strike`, shared with :func:`jaxwalk.impact.section_rigid_force`): at most ``s`` less
+    ``ALIGN_SHORT * s^2 / dt`` (aimed short), and ``s + h`` once the level is within ``ALIGN_DONE``."""
+    aim = s * (1.0 - ALIGN_SHORT * jnp.minimum(s / dt, 1.0))
+    return jnp.where(s < ALIGN_DONE, s + h, jnp.minimum(h, aim))
 
 
 def section_state(traj, i, foot: int):
