@@ -9,9 +9,10 @@ slopes -0.8 ... -1.2 deg, outputs every 10 ms:
   Trajectory.n_rejected)`` over members and samples; per second of wall time of a compiled call
   (median of ``--repeats`` calls after ``block_until_ready``; compile time separately, AOT
   ``lower().compile()``).
-* **lockstep efficiency**: a vmapped ``while_loop`` runs until its slowest member is done, so each
-  output interval costs ``max over members`` of its attempted steps; efficiency = attempted steps /
-  (batch x that maximum), the fraction of the batch's work that was not padding.
+* **lockstep efficiency**: the batch's one ``while_loop`` over the horizon runs until its slowest
+  member is done, one attempted step of every member per iteration, so the run costs ``max over
+  members`` of their attempted steps; efficiency = attempted steps / (batch x that maximum), the
+  fraction of the batch's work that was not padding.
 * **memory**: XLA's compiled memory analysis (arguments + outputs + temporaries of the call) and the
   process's peak resident set size so far (``resource.getrusage``, monotone).
 * **vmap vs loop**: the same members as single unbatched ``simulate_adaptive`` calls in a Python loop.
@@ -91,8 +92,9 @@ def _counts(traj) -> tuple[int, float]:
     """(accepted steps of the batch, lockstep efficiency)."""
     n = np.asarray(traj.n_steps, dtype=np.int64)  # (B, samples) attempted per interval
     accepted = int((n - np.asarray(traj.n_rejected, dtype=np.int64)).sum())
-    worst = n.max(axis=0).sum()
-    return accepted, float(n.sum() / (n.shape[0] * worst)) if worst else 1.0
+    per_member = n.sum(axis=1)
+    worst = per_member.max()
+    return accepted, float(per_member.sum() / (n.shape[0] * worst)) if worst else 1.0
 
 
 def peak_rss_mb() -> float:

@@ -342,60 +342,60 @@ def _hermite_state(t, t0, q0, v0, a0, t1, q1, v1, a1):
     return q, v
 
 
-def _adaptive_interval(p: WalkerParams, config: WalkerConfig, st: State, prev: State, h, hist, t_out, t_stop):
-    """Adaptive Radau steps until ``st.t >= t_out``; no step ends after ``t_stop`` (the horizon's end).
+def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, hp, hist, t_stop):
+    """One attempted adaptive Radau step from ``s``; no step ends after ``t_stop`` (the horizon's end).
 
-    Steps do not land on output times: the caller interpolates the output between ``prev`` (the state
-    before the last accepted step) and ``st``. Local error: the embedded estimate above on (q, qd), stiffly
-    filtered (:func:`_filtered_error`), scaled by atol + rtol |y| (RMS norm); the step is accepted if
-    <= 1 and Newton converged. Next step: ``h * clip(0.9 err^(-1/3), 0.2, 4)``, and after an accepted
-    step no more than Gustafsson's predictive factor ``(h / h_prev) (err_prev / err)^(1/3)`` allows (fewer
-    rejections where the error rises steadily, e.g. into an impact). A Newton failure quarters the step.
-    A step at dt_min is accepted whatever its error (flagged if Newton failed). A bounded
-    ``while_loop``: under vmap each member keeps its own step size and the batch runs until its slowest
-    member is done. ``hist`` = (previous accepted step, its error) for the predictive controller.
+    Steps do not land on output times: :func:`simulate_adaptive` interpolates the output between ``pv``
+    (the state before the last accepted step) and the new state. Local error: the embedded estimate
+    above on (q, qd), stiffly filtered (:func:`_filtered_error`), scaled by atol + rtol |y| (RMS norm);
+    the step is accepted if <= 1 and Newton converged. Next step: ``h * clip(0.9 err^(-1/3), 0.2, 4)``,
+    and after an accepted step no more than Gustafsson's predictive factor
+    ``(h / h_prev) (err_prev / err)^(1/3)`` allows (fewer rejections where the error rises steadily, e.g.
+    into an impact). A Newton failure quarters the step. A step at dt_min is accepted whatever its error
+    (flagged if Newton failed). ``hist`` = (previous accepted step, its error) for the predictive
+    controller.
+
+    Returns:
+        (new state, new pv, next step size, new hist, newton_err, grf_max of the step, accepted).
     """
+    h_acc, e_acc = hist
+    hh = jnp.clip(jnp.minimum(hp, t_stop - s.t), 0.0, p.dt_max)
+    lu, (kq, kv) = _predicted_newton(p, config, s, hh)
+    q1, v1, a1, diss, nerr, fm, a, vs = _advance(p, config, s, hh, lu, config.newton_iters)
+    e_v = hh * GAMMA0 * (s.a[-1] - 1.5 * a[0] + 0.5 * a[1])
+    e_q = hh * GAMMA0 * (s.qd - 1.5 * vs[0] + 0.5 * vs[1])
+    e_q, e_v = _filtered_error(e_q, e_v, hh, kq, kv)
+    y0 = jnp.concatenate([s.q, s.qd])
+    y1 = jnp.concatenate([q1, v1])
+    scale = p.atol + p.rtol * jnp.maximum(jnp.abs(y0), jnp.abs(y1))
+    err = jnp.sqrt(jnp.mean((jnp.concatenate([e_q, e_v]) / scale) ** 2))
+    err = jnp.where(jnp.isfinite(err), err, jnp.inf)
+    newton_ok = nerr <= config.newton_tol
+    at_min = hh <= p.dt_min * (1 + 1e-9)
+    accept = (newton_ok & (err <= 1.0)) | at_min
+    e_safe = jnp.maximum(err, 1e-10)
+    fac = jnp.clip(SAFETY * e_safe ** (-1.0 / 3.0), FAC_MIN, FAC_MAX)
+    pred = SAFETY * (hh / h_acc) * (e_acc / e_safe) ** (1.0 / 3.0) * e_safe ** (-1.0 / 3.0)
+    fac = jnp.where(accept & (h_acc > 0), jnp.clip(jnp.minimum(fac, pred), FAC_MIN, FAC_MAX), fac)
+    fac = jnp.where(newton_ok, fac, 0.25)
+    # a step cut short by the horizon's end says nothing about the next step's size
+    clipped = hh < hp * (1 - 1e-9)
+    h_new = jnp.maximum(_grid_step(jnp.clip(hh * fac, p.dt_min, p.dt_max), p.dt_max), p.dt_min)
+    h_next = jnp.where(accept & clipped, jnp.maximum(h_new, hp), h_new)
+    new, e, f = _commit(p, config, s, hh, (q1, v1, a1, diss, nerr, fm), accept)
+    pv = jax.tree.map(lambda a_, b_: jnp.where(accept, a_, b_), s, pv)
+    hist = (jnp.where(accept, hh, h_acc), jnp.where(accept, e_safe, e_acc))
+    return new, pv, h_next, hist, e, f, accept
 
-    def cond(c):
-        s, n = c[0], c[3]
-        return (s.t < t_out - 1e-12) & (n < config.max_steps_per_output) & ((s.status & FATAL) == 0)
 
-    def body(c):
-        s, pv, hp, n, emax, fmax, nrej, (h_acc, e_acc) = c
-        hh = jnp.clip(jnp.minimum(hp, t_stop - s.t), 0.0, p.dt_max)
-        lu, (kq, kv) = _predicted_newton(p, config, s, hh)
-        q1, v1, a1, diss, nerr, fm, a, vs = _advance(p, config, s, hh, lu, config.newton_iters)
-        e_v = hh * GAMMA0 * (s.a[-1] - 1.5 * a[0] + 0.5 * a[1])
-        e_q = hh * GAMMA0 * (s.qd - 1.5 * vs[0] + 0.5 * vs[1])
-        e_q, e_v = _filtered_error(e_q, e_v, hh, kq, kv)
-        y0 = jnp.concatenate([s.q, s.qd])
-        y1 = jnp.concatenate([q1, v1])
-        scale = p.atol + p.rtol * jnp.maximum(jnp.abs(y0), jnp.abs(y1))
-        err = jnp.sqrt(jnp.mean((jnp.concatenate([e_q, e_v]) / scale) ** 2))
-        err = jnp.where(jnp.isfinite(err), err, jnp.inf)
-        newton_ok = nerr <= config.newton_tol
-        at_min = hh <= p.dt_min * (1 + 1e-9)
-        accept = (newton_ok & (err <= 1.0)) | at_min
-        e_safe = jnp.maximum(err, 1e-10)
-        fac = jnp.clip(SAFETY * e_safe ** (-1.0 / 3.0), FAC_MIN, FAC_MAX)
-        pred = SAFETY * (hh / h_acc) * (e_acc / e_safe) ** (1.0 / 3.0) * e_safe ** (-1.0 / 3.0)
-        fac = jnp.where(accept & (h_acc > 0), jnp.clip(jnp.minimum(fac, pred), FAC_MIN, FAC_MAX), fac)
-        fac = jnp.where(newton_ok, fac, 0.25)
-        # a step cut short by the horizon's end says nothing about the next step's size
-        clipped = hh < hp * (1 - 1e-9)
-        h_new = jnp.maximum(_grid_step(jnp.clip(hh * fac, p.dt_min, p.dt_max), p.dt_max), p.dt_min)
-        h_next = jnp.where(accept & clipped, jnp.maximum(h_new, hp), h_new)
-        new, e, f = _commit(p, config, s, hh, (q1, v1, a1, diss, nerr, fm), accept)
-        pv = jax.tree.map(lambda a_, b_: jnp.where(accept, a_, b_), s, pv)
-        hist = (jnp.where(accept, hh, h_acc), jnp.where(accept, e_safe, e_acc))
-        return new, pv, h_next, n + 1, jnp.maximum(emax, e), jnp.maximum(fmax, f), nrej + (~accept), hist
-
-    zero = jnp.zeros((), jnp.int32)
-    init = (st, prev, h, zero, jnp.zeros(()), jnp.zeros(2), zero, hist)
-    s, prev, h, n, emax, fmax, nrej, hist = jax.lax.while_loop(cond, body, init)
-    over = (n >= config.max_steps_per_output) & (s.t < t_out - 1e-12)
-    s = dataclasses.replace(s, status=s.status | jnp.where(over, MAX_STEPS, 0).astype(jnp.int32))
-    return s, prev, h, hist, emax, fmax, n, nrej
+def _output_state(t_out, prev: State, st: State):
+    """(q, qd, dissipated) sampled at ``t_out``: interpolated within the last step, the state itself
+    where the run stopped short of ``t_out`` (a failed member's frozen state)."""
+    q, v = _hermite_state(t_out, prev.t, prev.q, prev.qd, prev.a[-1], st.t, st.q, st.qd, st.a[-1])
+    done = st.t >= t_out - 1e-12
+    frac = jnp.clip((t_out - prev.t) / jnp.maximum(st.t - prev.t, 1e-300), 0.0, 1.0)
+    diss = prev.dissipated + frac * (st.dissipated - prev.dissipated)
+    return jnp.where(done, q, st.q), jnp.where(done, v, st.qd), jnp.where(done, diss, st.dissipated)
 
 
 def _sample(p: WalkerParams, config: WalkerConfig, st: State, err, fmax, n_steps=0, n_rej=0) -> Trajectory:
@@ -527,48 +527,105 @@ def simulate_adaptive(
     """Adaptive-step Radau IIA rollout sampled every ``out_dt`` seconds (``n_out`` samples after t0).
 
     Local error control by ``params.rtol`` / ``params.atol`` between ``params.dt_min`` and
-    ``params.dt_max``, first step ``params.dt`` (see :func:`_adaptive_interval`). Steps follow the
+    ``params.dt_max``, first step ``params.dt`` (see :func:`_adaptive_step`). Steps follow the
     dynamics, not the output grid: a sample between two steps is the cubic Hermite interpolant of the
-    step's ends (third order, as the method; the forces and energies of the sample are evaluated at
-    that state), and only the horizon's end is landed on exactly, so ``final`` is the state at
-    ``t0 + n_out * out_dt``. Pure and jitted; vmappable (a batch runs until its slowest member is
-    done). Forward-mode derivatives (``jax.jvp``, ``jax.jacfwd``) work; reverse mode does not pass a
-    ``while_loop``: use :func:`simulate_steps` for ``jax.grad``.
+    step's ends (third order, as the method; the forces and energies of the samples are evaluated at
+    those states after the rollout, all samples at once), and only the horizon's end is landed on
+    exactly, so ``final`` is the state at ``t0 + n_out * out_dt``. One ``while_loop`` over the whole
+    horizon: under ``vmap`` every member keeps its own step sizes and its own place on the output grid,
+    and the batch runs until its slowest member is done (there is no synchronisation at output times).
+    Pure and jitted; vmappable. Forward-mode derivatives (``jax.jvp``, ``jax.jacfwd``) work; reverse
+    mode does not pass a ``while_loop``: use :func:`simulate_steps` for ``jax.grad``.
 
     Returns:
         :class:`Trajectory` with ``n_out + 1`` samples; a member that failed keeps its last good
         state and its sample times continue on the output grid. ``n_steps`` / ``n_rejected`` count the
-        steps that ended within each output interval.
+        steps attempted from within each output interval (a step belongs to the interval it starts in);
+        more than ``config.max_steps_per_output`` of them stops the run (status MAX_STEPS).
     """
     params = prepare(params, config)
     state0 = _with_stage_guess(params, config, state0)
     t0 = state0.t
     t_stop = t0 + n_out * out_dt
+    dtype = state0.t.dtype
 
-    def out_step(carry, k):
-        st, prev, h, hist = carry
-        t_out = jnp.minimum(t0 + (k + 1) * out_dt, t_stop)
-        st, prev, h, hist, err, fmax, n, nrej = _adaptive_interval(
-            params, config, st, prev, h, hist, t_out, t_stop
-        )
-        q, v = _hermite_state(t_out, prev.t, prev.q, prev.qd, prev.a[-1], st.t, st.q, st.qd, st.a[-1])
-        done = st.t >= t_out - 1e-12  # a failed member stops short of t_out: its frozen state is sampled
-        frac = jnp.clip((t_out - prev.t) / jnp.maximum(st.t - prev.t, 1e-300), 0.0, 1.0)
-        out = dataclasses.replace(
-            st,
-            t=jnp.asarray(t_out, st.t.dtype),
-            q=jnp.where(done, q, st.q),
-            qd=jnp.where(done, v, st.qd),
-            dissipated=jnp.where(
-                done, prev.dissipated + frac * (st.dissipated - prev.dissipated), st.dissipated
-            ),
-        )
-        return (st, prev, h, hist), _sample(params, config, out, err, fmax, n, nrej)
+    def t_out(k):
+        return jnp.minimum(t0 + (k + 1) * out_dt, t_stop)
 
-    first = _sample(params, config, state0, jnp.zeros(()), jnp.zeros(2))
+    # output buffers with one spare row: members with nothing to write write there
+    def buffers():
+        z = lambda *shape: jnp.zeros((n_out + 1,) + shape, dtype)  # noqa: E731
+        zi = jnp.zeros((n_out + 1,), jnp.int32)
+        return dict(q=z(6), qd=z(6), dissipated=z(), status=zi, err=z(), fmax=z(2), n=zi, nrej=zi)
+
+    def alive(st):
+        return (st.status & FATAL) == 0
+
+    def emit(c):
+        # write sample k from the current step (an interval's counters go with its sample, then reset)
+        st, prev, h, hist, k, acc, buf = c
+        emax, fmax, n, nrej = acc
+        want = (k < n_out) & ((t_out(k) <= st.t + 1e-12) | (~alive(st) & (n > 0)))
+        row = jnp.where(want, k, n_out)
+        q, v, diss = _output_state(t_out(k), prev, st)
+        vals = dict(q=q, qd=v, dissipated=diss, status=st.status, err=emax, fmax=fmax, n=n, nrej=nrej)
+        buf = {key: buf[key].at[row].set(vals[key].astype(buf[key].dtype)) for key in buf}
+        zero = jnp.zeros((), jnp.int32)
+        empty = (jnp.zeros_like(emax), jnp.zeros_like(fmax), zero, zero)
+        acc = jax.tree.map(lambda a_, z_: jnp.where(want, z_, a_), acc, empty)
+        return st, prev, h, hist, k + want.astype(k.dtype), acc, buf
+
+    def needs_emit(c):
+        st, _, _, _, k, (_, _, n, _), _ = c
+        return (k < n_out) & ((t_out(k) <= st.t + 1e-12) | (~alive(st) & (n > 0)))
+
+    def cond(c):
+        st, k = c[0], c[4]
+        return alive(st) & (k < n_out)
+
+    def body(c):
+        st, prev, h, hist, k, (emax, fmax, n, nrej), buf = c
+        new, pv, h_next, hist, e, f, accept = _adaptive_step(params, config, st, prev, h, hist, t_stop)
+        n = n + 1
+        over = (n >= config.max_steps_per_output) & (new.t < t_out(k) - 1e-12)
+        new = dataclasses.replace(new, status=new.status | jnp.where(over, MAX_STEPS, 0).astype(jnp.int32))
+        acc = (jnp.maximum(emax, e), jnp.maximum(fmax, f), n, nrej + (~accept))
+        return jax.lax.while_loop(needs_emit, emit, (new, pv, h_next, hist, k, acc, buf))
+
+    zero = jnp.zeros((), jnp.int32)
     hist0 = (jnp.zeros(()), jnp.ones(()))
-    (final, _, _, _), traj = jax.lax.scan(out_step, (state0, state0, params.dt, hist0), jnp.arange(n_out))
-    final = dataclasses.replace(final, t=jnp.asarray(t_stop, final.t.dtype))
+    acc0 = (jnp.zeros((), dtype), jnp.zeros(2, dtype), zero, zero)
+    init = (state0, state0, params.dt, hist0, zero, acc0, buffers())
+    final, prev, _, _, k_end, _, buf = jax.lax.while_loop(cond, body, init)
+    # a member that stopped (failed) keeps its state: the rest of its samples, with empty counters
+    ks = jnp.arange(n_out)
+    ts = jax.vmap(t_out)(ks)
+    rest = ks >= k_end
+    q, v, diss = jax.vmap(lambda t: _output_state(t, prev, final))(ts)
+    fill = dict(q=q, qd=v, dissipated=diss)
+    samples = {}
+    for key, b in buf.items():
+        b = b[:n_out]
+        if key in fill:
+            b = jnp.where(rest.reshape((-1,) + (1,) * (b.ndim - 1)), fill[key], b)
+        elif key == "status":
+            b = jnp.where(rest, final.status, b)
+        else:
+            b = jnp.where(rest.reshape((-1,) + (1,) * (b.ndim - 1)), jnp.zeros_like(b), b)
+        samples[key] = b
+    out = State(
+        t=ts.astype(dtype),
+        q=samples["q"],
+        qd=samples["qd"],
+        dissipated=samples["dissipated"],
+        a=jnp.zeros((n_out, 2, 6), dtype),
+        status=samples["status"],
+    )
+    traj = jax.vmap(lambda s, e, f, n, r: _sample(params, config, s, e, f, n, r))(
+        out, samples["err"], samples["fmax"], samples["n"], samples["nrej"]
+    )
+    first = _sample(params, config, state0, jnp.zeros(()), jnp.zeros(2))
+    final = dataclasses.replace(final, t=jnp.asarray(t_stop, dtype))
     return _prepend(first, traj, final)
 
 
