@@ -5,7 +5,7 @@ Two complementary views, both from -1 deg towards 0:
 - **the paper's protocol** (:func:`walk_slopes`): walk ``n_steps`` steps on each slope and count the
   steps walked (``n_steps`` walked = stable). Every slope starts from the periodic gait of the previous
   (steeper) slope, and all slopes run in one compiled call (``lax.map`` over the slope leaf and the
-  start state; ``batched="vmap"`` runs them in lockstep instead, 4.5x slower on one core).
+  start state; ``batched="vmap"`` runs them in lockstep instead, 1.4x slower on one core).
 - **beyond the paper** (:func:`follow_gait`): the periodic gait itself, followed by natural-parameter
   continuation (Newton on the step map from the previous slope's fixed point), with its Floquet
   multipliers, so the loss of stability is located where the largest multiplier leaves the unit
@@ -141,9 +141,10 @@ def _walker(config: WalkerConfig, n_out: int, batched: str = "map", devices: tup
 
     ``batched="map"`` (the default) runs the members one after the other inside the program
     (``lax.map``): each keeps its own step sizes and takes only the branches it needs. ``"vmap"``
-    runs them in lockstep, every output interval waiting for the slowest member and every
-    ``lax.cond`` fallback computed for all: measured on 17 slopes of 100 steps (the pin walker, one
-    core, quiet machine), the map ran in 46.7 s and vmap in 209.1 s (compile 8.6 s and 13.4 s).
+    runs them in lockstep, the batch's one loop over the horizon running until its slowest member is
+    done, with every Newton iteration and ``lax.cond`` fallback computed for all: measured on 16 slopes
+    (-1 to -0.5 deg) of 20 steps from ``initial_state`` (the pin walker, one core, nothing else
+    running), the map ran in 8.4 s and vmap in 11.9 s (compile 6.4 s and 9.5 s).
     Several ``devices``: ``shard_map`` over a 1-D mesh, each device running its contiguous block of
     members (the member count must be a multiple of the device count: :func:`walk_slopes` pads).
     """

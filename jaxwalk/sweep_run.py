@@ -137,7 +137,8 @@ class Walk:
     the previous segment's final state and restarts the step-size controller at ``params.dt``). A
     member is *done* at the end of the first segment in which it fell or (with ``steps``) completed
     ``steps`` steps; its trajectory ends there, so its result does not depend on its batch mates, and
-    the batch stops once every member is done. Then, per member on the host (:func:`summarize_walk`):
+    the batch stops once every member is done (and runs only the members still walking once they are
+    at most half of it: :meth:`simulate`). Then, per member on the host (:func:`summarize_walk`):
     the steps walked before any fall, and the mean and standard deviation of each
     :data:`jaxwalk.gait.DESCRIPTORS` over its last ``last`` complete steps (fewer if it walked fewer: a
     fallen member's descriptors cover the steps it walked before the fall).
@@ -191,21 +192,40 @@ class Walk:
     def simulate(
         self, params: WalkerParams, state0, config: WalkerConfig, devices: Sequence = ()
     ) -> tuple[dict, np.ndarray]:
-        """The batched walk on the host: (field -> (B, samples, ...) arrays, samples each member keeps)."""
+        """The batched walk on the host: (field -> (B, samples, ...) arrays, samples each member keeps).
+
+        Between segments the batch is compacted: once at most half of the members are still walking,
+        the next segments run only those (padded with repeats of the last one to a halved batch size,
+        a multiple of the device count), so fallen and finished members stop costing work. Batches
+        smaller than :data:`COMPACT_MIN` are never compacted: each new batch size compiles the walk
+        program once more, which costs more than a small batch's idle members.
+        """
         n_seg, n_out = self.segments()
         f = batched_adaptive(config, n_out, tuple(devices) if len(devices) > 1 else ())
+        n = int(np.shape(jax.tree.leaves(state0)[0])[0])
         parts, state = [], state0
-        done_at = None  # segments each member needs (n_seg: not done early)
+        done_at = np.full(n, n_seg)  # segments each member needs (n_seg: not done early)
+        run = np.arange(n)  # the members the next segment runs (padded), their rows in the full batch
         for k in range(n_seg):
-            traj = f(params, state, self.out_dt)
-            part = {n: np.asarray(getattr(traj, n)) for n in _WALK_FIELDS}
-            parts.append(part if k == 0 else {n: v[:, 1:] for n, v in part.items()})
-            state = traj.final
-            if done_at is None:
-                done_at = np.full(len(part["t"]), n_seg)
-            so_far = {n: np.concatenate([p[n] for p in parts], axis=1) for n in _WALK_FIELDS}
-            for i in np.nonzero(done_at == n_seg)[0]:
-                if self._done(SimpleNamespace(**{n: v[i] for n, v in so_far.items()})):
+            live = np.nonzero(done_at == n_seg)[0]
+            run = _compacted(run, live, max(1, len(devices)))
+            sub = state if len(run) == n else _rows(state, run)
+            p_sub = params if len(run) == n else _rows(params, run)
+            traj = f(p_sub, sub, self.out_dt)
+            got = {name: np.asarray(getattr(traj, name)) for name in _WALK_FIELDS}
+            if len(run) == n:
+                part, state = got, traj.final
+            else:  # rows of members not run: zeros (past the samples they keep)
+                part = {}
+                for name, v in got.items():
+                    full = np.zeros((n,) + v.shape[1:], v.dtype)
+                    full[run] = v
+                    part[name] = full
+                state = _set_rows(state, run, traj.final)
+            parts.append(part if k == 0 else {name: v[:, 1:] for name, v in part.items()})
+            so_far = {name: np.concatenate([p[name] for p in parts], axis=1) for name in _WALK_FIELDS}
+            for i in live:
+                if self._done(SimpleNamespace(**{name: v[i] for name, v in so_far.items()})):
                     done_at[i] = k + 1
             if np.all(done_at <= k + 1):
                 break
@@ -226,6 +246,32 @@ class Walk:
             member = SimpleNamespace(**{n: v[i, : keep[i]] for n, v in traj.items()})
             rows.append(summarize_walk(member, p, self))
         return {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+
+
+def _rows(tree, idx):
+    """The rows ``idx`` of every leaf of a batched pytree."""
+    return jax.tree.map(lambda a: a[idx], tree)
+
+
+def _set_rows(tree, idx, rows):
+    """``tree`` with the rows ``idx`` of every leaf replaced by ``rows``' leaves."""
+    return jax.tree.map(lambda a, b: a.at[idx].set(b), tree, rows)
+
+
+#: the smallest batch :meth:`Walk.simulate` compacts (see there)
+COMPACT_MIN = 16
+
+
+def _compacted(run: np.ndarray, live: np.ndarray, n_devices: int) -> np.ndarray:
+    """The members the next segment runs: ``run`` unchanged, or, once ``live`` (the members still
+    walking) fits in half of it, ``live`` padded with repeats of its last member to the smallest halved
+    size (a multiple of ``n_devices``) that holds it. Never below :data:`COMPACT_MIN` members."""
+    size = len(run)
+    while len(live) and size // 2 >= max(COMPACT_MIN, len(live)) and (size // 2) % n_devices == 0:
+        size //= 2
+    if size == len(run):
+        return run
+    return np.concatenate([live, np.full(size - len(live), live[-1])])
 
 
 def _cut_at_fall(traj) -> tuple[SimpleNamespace, int | None]:

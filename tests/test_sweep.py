@@ -213,6 +213,53 @@ def test_walk_with_a_steps_target_stops_at_the_first_segment_end_after_it(mixed)
     np.testing.assert_array_equal(d["status"], EXPECTED_STATUS)
 
 
+def test_compaction_runs_only_the_walking_members_once_half_have_stopped():
+    from jaxwalk.sweep_run import COMPACT_MIN, _compacted
+
+    run = np.arange(64)
+    assert _compacted(run, np.arange(40), 1) is run  # more than half still walking: unchanged
+    got = _compacted(run, np.array([3, 9, 17]), 1)  # 3 left: the smallest halving that holds them
+    np.testing.assert_array_equal(got, [3, 9, 17] + [17] * (COMPACT_MIN - 3))
+    assert len(_compacted(run, np.arange(20), 1)) == 32
+    assert len(_compacted(run, np.arange(3), 32)) == 32  # a multiple of the device count
+    assert _compacted(np.arange(COMPACT_MIN), np.arange(2), 1).tolist() == list(range(COMPACT_MIN))
+
+
+def test_a_compacted_walk_equals_the_full_batch(monkeypatch):
+    """2 of 4 members fall in the first of two segments; the second segment runs the other 2 alone."""
+    import jaxwalk.sweep_run as sr
+
+    axes = {k: [v[i] for i in (0, 1, 2, 4)] for k, v in MIXED_AXES.items()}  # ok, falls, falls, ok
+    spec = sweep.SweepSpec.list(default_params(), PIN, axes)
+    walk = sweep.Walk(t_final=2 * T_FINAL, segment_s=T_FINAL)
+    runs = {}
+    seen = []
+    full = sr.batched_adaptive
+
+    def spy(config, n_out, devices=()):
+        f = full(config, n_out, devices)
+
+        def counted(params, state, out_dt):
+            seen.append(len(np.asarray(params.slope)))
+            return f(params, state, out_dt)
+
+        return counted
+
+    monkeypatch.setattr(sr, "batched_adaptive", spy)
+    for name, least in (("full", 1000), ("compacted", 2)):
+        monkeypatch.setattr(sr, "COMPACT_MIN", least)
+        seen.clear()
+        runs[name] = sweep.run_sweep(spec, walk, chunk_size=4, progress=False).data
+        runs[name + " batches"] = list(seen)
+    assert runs["full batches"] == [4, 4] and runs["compacted batches"] == [4, 2]
+    a, b = runs["full"], runs["compacted"]
+    np.testing.assert_array_equal(a["status"], [sweep.OK, sweep.FELL, sweep.FELL, sweep.OK])
+    np.testing.assert_array_equal(a["status"], b["status"])
+    np.testing.assert_array_equal(a["steps_walked"], b["steps_walked"])
+    np.testing.assert_allclose(b["q_end"], a["q_end"], atol=IMPACT_TOL, rtol=0)
+    np.testing.assert_allclose(b["t_end"], a["t_end"], atol=1e-12, rtol=0)
+
+
 def test_unassemblable_fourbar_members_are_never_evaluated():
     """validate's four-bar check masks members; a fake evaluation records what it was given."""
     seen = []
@@ -579,5 +626,5 @@ def test_benchmark_counts_accepted_steps_and_lockstep_efficiency():
     spec.loader.exec_module(bench)
     traj = SimpleNamespace(n_steps=np.array([[2, 4], [4, 4]]), n_rejected=np.array([[0, 1], [0, 0]]))
     accepted, lockstep = bench._counts(traj)
-    # accepted: 14 attempted - 1 rejected; the batch ran max(2, 4) + max(4, 4) = 8 iterations for 2 members
+    # accepted: 14 attempted - 1 rejected; the batch's loop ran max(2 + 4, 4 + 4) = 8 iterations for 2 members
     assert accepted == 13 and lockstep == 14 / 16
