@@ -113,3 +113,35 @@ def test_vmapped_adaptive_equals_single_calls():
     for i, s in enumerate(slopes):
         single = simulate_adaptive(p.replace(slope=s), s0, cfg, 10, 0.01)
         np.testing.assert_allclose(batched.q[i], single.q, atol=VMAP_TOL, rtol=0)
+
+
+def test_adaptive_samples_do_not_change_the_steps_and_several_fit_in_one_step():
+    """Samples are written as the steps pass them: a 1 ms output grid (several samples per step in free
+    swing) takes the same steps as the 10 ms one, and its every tenth sample is the 10 ms run's."""
+    from jaxwalk.simulate import simulate_adaptive
+
+    p, cfg = default_params(), WalkerConfig(knee="pin")
+    s0 = initial_state(p, "pin")
+    coarse = simulate_adaptive(p, s0, cfg, 30, 0.01)
+    fine = simulate_adaptive(p, s0, cfg, 300, 0.001)
+    assert int(fine.n_steps.sum()) == int(coarse.n_steps.sum())
+    assert np.any(np.asarray(fine.n_steps[1:]) == 0)  # intervals that no step started in
+    np.testing.assert_allclose(fine.t[::10], coarse.t, atol=1e-15, rtol=0)
+    np.testing.assert_allclose(fine.q[::10], coarse.q, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(fine.grf[::10], coarse.grf, atol=1e-6, rtol=1e-9)
+    np.testing.assert_allclose(fine.final.q, coarse.final.q, atol=1e-12, rtol=0)
+
+
+def test_adaptive_step_budget_flags_the_interval_and_freezes_the_rest():
+    from jaxwalk.simulate import MAX_STEPS, simulate_adaptive
+
+    p, cfg = default_params(), WalkerConfig(knee="pin", max_steps_per_output=3)
+    s0 = initial_state(p, "pin")
+    traj = simulate_adaptive(p, s0, cfg, 4, 0.05)  # 50 ms intervals need more than 3 steps
+    st = np.asarray(traj.status)
+    assert st[0] == 0 and np.all(st[1:] & MAX_STEPS)
+    n = np.asarray(traj.n_steps)
+    assert n[1] == 3 and np.all(n[2:] == 0)  # the budget, then nothing more was attempted
+    q = np.asarray(traj.q)
+    assert np.all(np.isfinite(q)) and np.all(q[2:] == q[1])  # frozen at the state where it stopped
+    np.testing.assert_allclose(traj.t, [0.0, 0.05, 0.1, 0.15, 0.2], atol=1e-15)
