@@ -307,6 +307,11 @@ SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 4.0
 # member (whose error estimates differ in the last bits) then take the same steps, unless a proposed step
 # falls within rounding of a grid point, and a step costs on average 1 - 2^(-1 / (2 H_GRID)) ~ 2 % more
 H_GRID = 16
+#: output samples per while_loop of :func:`simulate_adaptive` (a scan runs the windows): under ``vmap`` a
+#: loop selects its whole carry, the window's output buffers included, once per iteration, so a buffer
+#: of the whole horizon made each step cost O(horizon) (16 pin walkers: 1.23e4 steps/s over 10 s, 7.5e3
+#: over 20 s); a window of 0.5 s at 10 ms keeps that small while members still keep their own steps
+SAMPLES_PER_WINDOW = 50
 
 
 def _grid_step(h, dt_max):
@@ -531,9 +536,10 @@ def simulate_adaptive(
     dynamics, not the output grid: a sample between two steps is the cubic Hermite interpolant of the
     step's ends (third order, as the method; the forces and energies of the samples are evaluated at
     those states after the rollout, all samples at once), and only the horizon's end is landed on
-    exactly, so ``final`` is the state at ``t0 + n_out * out_dt``. One ``while_loop`` over the whole
-    horizon: under ``vmap`` every member keeps its own step sizes and its own place on the output grid,
-    and the batch runs until its slowest member is done (there is no synchronisation at output times).
+    exactly, so ``final`` is the state at ``t0 + n_out * out_dt``. One ``while_loop`` per window of
+    :data:`SAMPLES_PER_WINDOW` samples (a ``scan`` over the windows): under ``vmap`` every member keeps its
+    own step sizes and its own place on the output grid, and a window runs until its slowest member is
+    done (no synchronisation at the output times within it).
     Pure and jitted; vmappable. Forward-mode derivatives (``jax.jvp``, ``jax.jacfwd``) work; reverse
     mode does not pass a ``while_loop``: use :func:`simulate_steps` for ``jax.grad``.
 
@@ -552,67 +558,80 @@ def simulate_adaptive(
     def t_out(k):
         return jnp.minimum(t0 + (k + 1) * out_dt, t_stop)
 
-    # output buffers with one spare row: members with nothing to write write there
+    window = min(n_out, SAMPLES_PER_WINDOW)
+    n_windows = -(-n_out // window)
+
+    # a window's output buffers, with one spare row: members with nothing to write write there
     def buffers():
-        z = lambda *shape: jnp.zeros((n_out + 1,) + shape, dtype)  # noqa: E731
-        zi = jnp.zeros((n_out + 1,), jnp.int32)
+        z = lambda *shape: jnp.zeros((window + 1,) + shape, dtype)  # noqa: E731
+        zi = jnp.zeros((window + 1,), jnp.int32)
         return dict(q=z(6), qd=z(6), dissipated=z(), status=zi, err=z(), fmax=z(2), n=zi, nrej=zi)
 
     def alive(st):
         return (st.status & FATAL) == 0
 
-    def emit(c):
-        # write sample k from the current step (an interval's counters go with its sample, then reset)
-        st, prev, h, hist, k, acc, buf = c
-        emax, fmax, n, nrej = acc
-        want = (k < n_out) & ((t_out(k) <= st.t + 1e-12) | (~alive(st) & (n > 0)))
-        row = jnp.where(want, k, n_out)
-        q, v, diss = _output_state(t_out(k), prev, st)
-        vals = dict(q=q, qd=v, dissipated=diss, status=st.status, err=emax, fmax=fmax, n=n, nrej=nrej)
-        buf = {key: buf[key].at[row].set(vals[key].astype(buf[key].dtype)) for key in buf}
-        zero = jnp.zeros((), jnp.int32)
-        empty = (jnp.zeros_like(emax), jnp.zeros_like(fmax), zero, zero)
-        acc = jax.tree.map(lambda a_, z_: jnp.where(want, z_, a_), acc, empty)
-        return st, prev, h, hist, k + want.astype(k.dtype), acc, buf
+    def run_window(carry, w):
+        # the steps until the window's last sample is written (or the member failed)
+        k_hi = jnp.minimum((w + 1) * window, n_out)  # first sample index after this window
 
-    def needs_emit(c):
-        st, _, _, _, k, (_, _, n, _), _ = c
-        return (k < n_out) & ((t_out(k) <= st.t + 1e-12) | (~alive(st) & (n > 0)))
+        def needs_emit(c):
+            st, _, _, _, k, (_, _, n, _), _ = c
+            return (k < k_hi) & ((t_out(k) <= st.t + 1e-12) | (~alive(st) & (n > 0)))
 
-    def cond(c):
-        st, k = c[0], c[4]
-        return alive(st) & (k < n_out)
+        def emit(c):
+            # write sample k from the current step (an interval's counters go with its sample, then reset)
+            st, prev, h, hist, k, acc, buf = c
+            emax, fmax, n, nrej = acc
+            want = needs_emit(c)
+            row = jnp.where(want, k - w * window, window)
+            q, v, diss = _output_state(t_out(k), prev, st)
+            vals = dict(q=q, qd=v, dissipated=diss, status=st.status, err=emax, fmax=fmax, n=n, nrej=nrej)
+            buf = {key: buf[key].at[row].set(vals[key].astype(buf[key].dtype)) for key in buf}
+            zero = jnp.zeros((), jnp.int32)
+            empty = (jnp.zeros_like(emax), jnp.zeros_like(fmax), zero, zero)
+            acc = jax.tree.map(lambda a_, z_: jnp.where(want, z_, a_), acc, empty)
+            return st, prev, h, hist, k + want.astype(k.dtype), acc, buf
 
-    def body(c):
-        st, prev, h, hist, k, (emax, fmax, n, nrej), buf = c
-        new, pv, h_next, hist, e, f, accept = _adaptive_step(params, config, st, prev, h, hist, t_stop)
-        n = n + 1
-        over = (n >= config.max_steps_per_output) & (new.t < t_out(k) - 1e-12)
-        new = dataclasses.replace(new, status=new.status | jnp.where(over, MAX_STEPS, 0).astype(jnp.int32))
-        acc = (jnp.maximum(emax, e), jnp.maximum(fmax, f), n, nrej + (~accept))
-        return jax.lax.while_loop(needs_emit, emit, (new, pv, h_next, hist, k, acc, buf))
+        def cond(c):
+            st, k = c[0], c[4]
+            return alive(st) & (k < k_hi)
+
+        def body(c):
+            st, prev, h, hist, k, (emax, fmax, n, nrej), buf = c
+            new, pv, h_next, hist, e, f, accept = _adaptive_step(params, config, st, prev, h, hist, t_stop)
+            n = n + 1
+            over = (n >= config.max_steps_per_output) & (new.t < t_out(k) - 1e-12)
+            flag = jnp.where(over, MAX_STEPS, 0).astype(jnp.int32)
+            new = dataclasses.replace(new, status=new.status | flag)
+            acc = (jnp.maximum(emax, e), jnp.maximum(fmax, f), n, nrej + (~accept))
+            return jax.lax.while_loop(needs_emit, emit, (new, pv, h_next, hist, k, acc, buf))
+
+        st, prev, h, hist, k, acc, buf = jax.lax.while_loop(cond, body, (*carry, buffers()))
+        # a member that stopped (failed) keeps its state: the rest of its samples, with empty counters
+        ks = w * window + jnp.arange(window)
+        rest = ks >= k
+        q, v, diss = jax.vmap(lambda t: _output_state(t, prev, st))(jax.vmap(t_out)(ks))
+        fill = dict(q=q, qd=v, dissipated=diss)
+        rows = {}
+        for key, b in buf.items():
+            b = b[:window]
+            mask = rest.reshape((-1,) + (1,) * (b.ndim - 1))
+            if key in fill:
+                b = jnp.where(mask, fill[key], b)
+            elif key == "status":
+                b = jnp.where(rest, st.status, b)
+            else:
+                b = jnp.where(mask, jnp.zeros_like(b), b)
+            rows[key] = b
+        return (st, prev, h, hist, k, acc), rows
 
     zero = jnp.zeros((), jnp.int32)
     hist0 = (jnp.zeros(()), jnp.ones(()))
     acc0 = (jnp.zeros((), dtype), jnp.zeros(2, dtype), zero, zero)
-    init = (state0, state0, params.dt, hist0, zero, acc0, buffers())
-    final, prev, _, _, k_end, _, buf = jax.lax.while_loop(cond, body, init)
-    # a member that stopped (failed) keeps its state: the rest of its samples, with empty counters
-    ks = jnp.arange(n_out)
-    ts = jax.vmap(t_out)(ks)
-    rest = ks >= k_end
-    q, v, diss = jax.vmap(lambda t: _output_state(t, prev, final))(ts)
-    fill = dict(q=q, qd=v, dissipated=diss)
-    samples = {}
-    for key, b in buf.items():
-        b = b[:n_out]
-        if key in fill:
-            b = jnp.where(rest.reshape((-1,) + (1,) * (b.ndim - 1)), fill[key], b)
-        elif key == "status":
-            b = jnp.where(rest, final.status, b)
-        else:
-            b = jnp.where(rest.reshape((-1,) + (1,) * (b.ndim - 1)), jnp.zeros_like(b), b)
-        samples[key] = b
+    init = (state0, state0, params.dt, hist0, zero, acc0)
+    (final, *_), rows = jax.lax.scan(run_window, init, jnp.arange(n_windows))
+    samples = {key: b.reshape((n_windows * window,) + b.shape[2:])[:n_out] for key, b in rows.items()}
+    ts = jax.vmap(t_out)(jnp.arange(n_out))
     out = State(
         t=ts.astype(dtype),
         q=samples["q"],
