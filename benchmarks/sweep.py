@@ -9,10 +9,11 @@ slopes -0.8 ... -1.2 deg, outputs every 10 ms:
   Trajectory.n_rejected)`` over members and samples; per second of wall time of a compiled call
   (median of ``--repeats`` calls after ``block_until_ready``; compile time separately, AOT
   ``lower().compile()``).
-* **lockstep efficiency**: the batch's one ``while_loop`` over the horizon runs until its slowest
-  member is done, one attempted step of every member per iteration, so the run costs ``max over
-  members`` of their attempted steps; efficiency = attempted steps / (batch x that maximum), the
-  fraction of the batch's work that was not padding.
+* **lockstep efficiency**: the batch runs one ``while_loop`` per window of
+  ``simulate.SAMPLES_PER_WINDOW`` samples, one attempted step of every member per iteration until the
+  window's slowest member is done, so each window costs ``max over members`` of its attempted steps;
+  efficiency = attempted steps / (batch x the sum of those maxima), the fraction of the batch's work
+  that was not padding.
 * **memory**: XLA's compiled memory analysis (arguments + outputs + temporaries of the call) and the
   process's peak resident set size so far (``resource.getrusage``, monotone).
 * **vmap vs loop**: the same members as single unbatched ``simulate_adaptive`` calls in a Python loop.
@@ -46,7 +47,7 @@ import numpy as np
 from jaxwalk import sweep
 from jaxwalk.params import WalkerConfig, WalkerParams
 from jaxwalk.presets import default_params
-from jaxwalk.simulate import simulate_adaptive
+from jaxwalk.simulate import SAMPLES_PER_WINDOW, simulate_adaptive
 
 OUT_DT = 0.01  # [s] output interval (as the sweeps)
 SLOPES_DEG = (-0.8, -1.2)  # members spread over this slope range
@@ -92,9 +93,12 @@ def _counts(traj) -> tuple[int, float]:
     """(accepted steps of the batch, lockstep efficiency)."""
     n = np.asarray(traj.n_steps, dtype=np.int64)  # (B, samples) attempted per interval
     accepted = int((n - np.asarray(traj.n_rejected, dtype=np.int64)).sum())
-    per_member = n.sum(axis=1)
-    worst = per_member.max()
-    return accepted, float(per_member.sum() / (n.shape[0] * worst)) if worst else 1.0
+    w = SAMPLES_PER_WINDOW
+    after = n[:, 1:]  # the first sample is the initial state
+    pad = -after.shape[1] % w
+    per_window = np.pad(after, ((0, 0), (0, pad))).reshape(n.shape[0], -1, w).sum(axis=2)
+    worst = per_window.max(axis=0).sum()
+    return accepted, float(n.sum() / (n.shape[0] * worst)) if worst else 1.0
 
 
 def peak_rss_mb() -> float:

@@ -141,10 +141,11 @@ def _walker(config: WalkerConfig, n_out: int, batched: str = "map", devices: tup
 
     ``batched="map"`` (the default) runs the members one after the other inside the program
     (``lax.map``): each keeps its own step sizes and takes only the branches it needs. ``"vmap"``
-    runs them in lockstep, the batch's one loop over the horizon running until its slowest member is
-    done, with every Newton iteration and ``lax.cond`` fallback computed for all: measured on 16 slopes
-    (-1 to -0.5 deg) of 20 steps from ``initial_state`` (the pin walker, one core, nothing else
-    running), the map ran in 8.4 s and vmap in 11.9 s (compile 6.4 s and 9.5 s).
+    runs them in lockstep, each of the batch's loops (one per window of samples) running until its
+    slowest member is done, with every Newton iteration and ``lax.cond`` fallback computed for all:
+    measured on 16 slopes (-1 to -0.5 deg) of 20 steps from ``initial_state`` (the pin walker, one
+    core, nothing else running, one loop over the horizon at 88392a3), the map ran in 8.4 s and vmap in
+    11.9 s (compile 6.4 s and 9.5 s).
     Several ``devices``: ``shard_map`` over a 1-D mesh, each device running its contiguous block of
     members (the member count must be a multiple of the device count: :func:`walk_slopes` pads).
     """

@@ -618,13 +618,15 @@ def test_multihost_example_two_local_processes_share_one_results_folder(tmp_path
 
 
 def test_benchmark_counts_accepted_steps_and_lockstep_efficiency():
-    """benchmarks/sweep.py's arithmetic on a made-up batch: 2 members x 2 output intervals."""
+    """benchmarks/sweep.py's arithmetic on a made-up batch: 2 members x 2 output intervals (after the
+    initial sample), in one window of samples."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("bench_sweep", REPO_ROOT / "benchmarks" / "sweep.py")
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    traj = SimpleNamespace(n_steps=np.array([[2, 4], [4, 4]]), n_rejected=np.array([[0, 1], [0, 0]]))
+    n_steps, n_rejected = np.array([[0, 2, 4], [0, 4, 4]]), np.array([[0, 0, 1], [0, 0, 0]])
+    traj = SimpleNamespace(n_steps=n_steps, n_rejected=n_rejected)
     accepted, lockstep = bench._counts(traj)
-    # accepted: 14 attempted - 1 rejected; the batch's loop ran max(2 + 4, 4 + 4) = 8 iterations for 2 members
+    # accepted: 14 attempted - 1 rejected; the window's loop ran max(2 + 4, 4 + 4) = 8 iterations, 2 members
     assert accepted == 13 and lockstep == 14 / 16
