@@ -587,9 +587,7 @@ def simulate_adaptive(
             q, v, diss = _output_state(t_out(k), prev, st)
             vals = dict(q=q, qd=v, dissipated=diss, status=st.status, err=emax, fmax=fmax, n=n, nrej=nrej)
             buf = {key: buf[key].at[row].set(vals[key].astype(buf[key].dtype)) for key in buf}
-            zero = jnp.zeros((), jnp.int32)
-            empty = (jnp.zeros_like(emax), jnp.zeros_like(fmax), zero, zero)
-            acc = jax.tree.map(lambda a_, z_: jnp.where(want, z_, a_), acc, empty)
+            acc = jax.tree.map(lambda a_: jnp.where(want, jnp.zeros_like(a_), a_), acc)
             return st, prev, h, hist, k + want.astype(k.dtype), acc, buf
 
         def cond(c):
@@ -611,18 +609,12 @@ def simulate_adaptive(
         ks = w * window + jnp.arange(window)
         rest = ks >= k
         q, v, diss = jax.vmap(lambda t: _output_state(t, prev, st))(jax.vmap(t_out)(ks))
-        fill = dict(q=q, qd=v, dissipated=diss)
+        fill = dict(q=q, qd=v, dissipated=diss, status=st.status)  # the counters: zero
         rows = {}
         for key, b in buf.items():
             b = b[:window]
             mask = rest.reshape((-1,) + (1,) * (b.ndim - 1))
-            if key in fill:
-                b = jnp.where(mask, fill[key], b)
-            elif key == "status":
-                b = jnp.where(rest, st.status, b)
-            else:
-                b = jnp.where(mask, jnp.zeros_like(b), b)
-            rows[key] = b
+            rows[key] = jnp.where(mask, jnp.asarray(fill.get(key, 0), b.dtype), b)
         return (st, prev, h, hist, k, acc), rows
 
     zero = jnp.zeros((), jnp.int32)
