@@ -22,6 +22,12 @@ PASSIVITY_TOL = 1e-7  # [J] largest allowed rise of T + V + kneecap elastic ener
 BALANCE_RTOL = 1e-2
 
 
+def _compiled(f):
+    """``f(q, qd, p, knee_or_config)`` as one compiled program (the last argument static): op by op,
+    the autodiff passes of these checks took most of the file's time."""
+    return jax.jit(f, static_argnums=3)
+
+
 def _airborne_state(knee):
     # legs swinging, high above the ground so that no foot touches it during 1 s of fall
     q = jnp.array([0.0, 8.0, 0.3, 0.2, -0.2, 0.5])
@@ -37,10 +43,11 @@ def test_mass_matrix_symmetric_positive_definite_and_kinetic_energy(knee):
         # knee angles inside the four-bar's working range [-20, 120] deg (where the model is defined)
         q = jnp.asarray(rng.uniform(-0.5, 0.5, 6)).at[jnp.array([3, 5])].set(rng.uniform(-0.3, 1.0, 2))
         qd = jnp.asarray(rng.normal(size=6))
-        M, _, _ = dynamics.mass_matrix_terms(q, qd, p, knee)
+        M, _, _ = _compiled(dynamics.mass_matrix_terms)(q, qd, p, knee)
         np.testing.assert_allclose(M, M.T, atol=1e-14)
         assert np.linalg.eigvalsh(np.asarray(M)).min() > 0
-        np.testing.assert_allclose(0.5 * qd @ M @ qd, dynamics.kinetic_energy(q, qd, p, knee), rtol=1e-12)
+        kinetic = _compiled(dynamics.kinetic_energy)(q, qd, p, knee)
+        np.testing.assert_allclose(0.5 * qd @ M @ qd, kinetic, rtol=1e-12)
 
 
 @pytest.mark.parametrize("knee", KNEES)
@@ -48,13 +55,18 @@ def test_equations_of_motion_satisfy_euler_lagrange(knee):
     """qdd from M, b, Q_g solves d/dt dT/dqd - dT/dq + dV/dq = 0 computed independently from T and V."""
     p = default_params()
     q, qd = _airborne_state(knee)
-    M, b, Qg = dynamics.mass_matrix_terms(q, qd, p, knee)
+    M, b, Qg = _compiled(dynamics.mass_matrix_terms)(q, qd, p, knee)
     qdd = jnp.linalg.solve(M, Qg - b)
     T = lambda x, v: dynamics.kinetic_energy(x, v, p, knee)  # noqa: E731
     V = lambda x: dynamics.potential_energy(x, p, knee)  # noqa: E731
-    h_vv = jax.hessian(T, argnums=1)(q, qd)
-    h_vq = jax.jacfwd(jax.grad(T, argnums=1), argnums=0)(q, qd)
-    el = h_vv @ qdd + h_vq @ qd - jax.grad(T, argnums=0)(q, qd) + jax.grad(V)(q)
+
+    @jax.jit
+    def residual(q, qd, qdd):
+        h_vv = jax.hessian(T, argnums=1)(q, qd)
+        h_vq = jax.jacfwd(jax.grad(T, argnums=1), argnums=0)(q, qd)
+        return h_vv @ qdd + h_vq @ qd - jax.grad(T, argnums=0)(q, qd) + jax.grad(V)(q)
+
+    el = residual(q, qd, qdd)
     assert np.max(np.abs(el)) < EL_TOL
 
 
@@ -123,21 +135,21 @@ def test_one_pass_field_equals_the_generic_assembly(knee):
 
     p, q, qd = _contact_states(knee)
     cfg = WalkerConfig(knee=knee)
-    qdd, aux = walker.acceleration(q, qd, p, cfg)
-    M, b, Qg = dynamics.mass_matrix_terms(q, qd, p, knee)
-    Q, aux_ref = contact.generalized_forces(q, qd, p, cfg)
+    qdd, aux = _compiled(walker.acceleration)(q, qd, p, cfg)
+    M, b, Qg = _compiled(dynamics.mass_matrix_terms)(q, qd, p, knee)
+    Q, aux_ref = _compiled(contact.generalized_forces)(q, qd, p, cfg)
     assert float(aux_ref["grf"][:, 1].max()) > 10.0 and float(jnp.abs(aux_ref["knee_torque"]).min()) > 0.1
     ref = jnp.linalg.solve(M, Qg + Q - b)
     np.testing.assert_allclose(qdd, ref, rtol=0, atol=FIELD_RTOL * float(jnp.max(jnp.abs(ref))))
     for k, v in aux_ref.items():
         np.testing.assert_allclose(aux[k], v, rtol=0, atol=FIELD_RTOL * max(float(jnp.max(jnp.abs(v))), 1.0))
 
-    kq, kv = walker.stiff_jacobian(q, qd, p, cfg)
+    kq, kv = _compiled(walker.stiff_jacobian)(q, qd, p, cfg)
     forces = lambda y: contact.generalized_forces(y[:6], y[6:], p, cfg)[0]  # noqa: E731
-    k_ref = jnp.linalg.solve(M, jax.jacfwd(forces)(jnp.concatenate([q, qd])))
+    k_ref = jnp.linalg.solve(M, jax.jit(jax.jacfwd(forces))(jnp.concatenate([q, qd])))
     kq_ref, kv_ref = k_ref[:, :6], k_ref[:, 6:]
     np.testing.assert_allclose(kv, kv_ref, rtol=0, atol=KV_RTOL * float(jnp.max(jnp.abs(kv_ref))))
     np.testing.assert_allclose(kq, kq_ref, rtol=0, atol=KQ_RTOL * float(jnp.max(jnp.abs(kq_ref))))
-    qdd2, _, (kq2, kv2) = walker.field_and_jacobian(q, qd, p, cfg)
+    qdd2, _, (kq2, kv2) = _compiled(walker.field_and_jacobian)(q, qd, p, cfg)
     np.testing.assert_array_equal(qdd2, qdd)
     np.testing.assert_array_equal(kq2, kq)

@@ -1,5 +1,6 @@
 """Four-bar knee kinematics (paper sec. II-B, eqs. 4-9): invariants, closed forms and gradients."""
 
+import functools
 import math
 
 import jax
@@ -254,6 +255,17 @@ def test_check_assembly_accepts_table_i(p):
 SERIES_TOL = (1e-12, 1e-11, 1e-8)  # value, first and third phi-derivative, on the walking range
 
 
+@functools.cache
+def _series_and_linkage(order: int):
+    """The ``order``-th phi-derivative of the knee curve from its series and from the linkage, each one
+    compiled program over a vector of angles (op by op, the linkage's third derivative took most of
+    the test's time), shared by the parametrisations (coefficients and parameters are arguments)."""
+    fs, fe = fourbar.knee_curve_series, fourbar.knee_curve
+    for _ in range(order):
+        fs, fe = jax.jacfwd(fs), jax.jacfwd(fe)
+    return jax.jit(jax.vmap(fs, in_axes=(0, None))), jax.jit(jax.vmap(fe, in_axes=(0, None)))
+
+
 @pytest.mark.parametrize("scale_b3", [1.0, 0.8, 1.3])
 def test_knee_series_equals_the_linkage_with_derivatives(scale_b3):
     p = presets.default_params()
@@ -263,17 +275,9 @@ def test_knee_series_equals_the_linkage_with_derivatives(scale_b3):
     phi = jnp.deg2rad(jnp.linspace(-10.0, 110.0, 241))
     coeffs = fourbar.knee_series(p)
 
-    def series(x):
-        return fourbar.knee_curve_series(x, coeffs)
-
-    def exact(x):
-        return fourbar.knee_curve(x, p)
-
     for order, tol in zip((0, 1, 3), SERIES_TOL, strict=True):
-        fs, fe = series, exact
-        for _ in range(order):
-            fs, fe = jax.jacfwd(fs), jax.jacfwd(fe)
-        err = jnp.max(jnp.abs(jax.vmap(fs)(phi) - jax.vmap(fe)(phi)))
+        fs, fe = _series_and_linkage(order)
+        err = jnp.max(jnp.abs(fs(phi, coeffs) - fe(phi, p)))
         assert float(err) <= tol, (order, float(err))
     # the knee map built from it: equal to the exact map, and differentiable in the links
     for knee_args in ((0.3, 0.4), (-0.1, 1.2)):

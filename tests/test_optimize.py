@@ -91,12 +91,13 @@ def _toy_map(c3):
         b = jnp.array([0.1 * z[0], -0.05 * z[1], 0.02 * (z[0] + z[1])])
         return m @ x + b + 0.1 * x**2
 
+    @jax.jit  # one compiled loop: op by op, the 40 iterations took most of the test's time
     def fixed_point(z):
-        x = jnp.zeros(3)
-        for _ in range(40):  # Newton on P(x) - x
+        def newton(_, x):  # on P(x) - x
             j = jax.jacfwd(step)(x, z)
-            x = x - jnp.linalg.solve(j - jnp.eye(3), step(x, z) - x)
-        return x
+            return x - jnp.linalg.solve(j - jnp.eye(3), step(x, z) - x)
+
+        return jax.lax.fori_loop(0, 40, newton, jnp.zeros(3))
 
     return step, fixed_point
 
@@ -110,6 +111,7 @@ def test_spectral_radius_tangents_match_central_differences_on_a_smooth_map(c3):
 
     step, fixed_point = _toy_map(c3)
 
+    @jax.jit
     def rho(z):
         x = fixed_point(z)
         return jnp.max(jnp.abs(jnp.linalg.eigvals(jax.jacfwd(step)(x, z))))
