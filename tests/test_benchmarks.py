@@ -69,3 +69,37 @@ def test_quick_mode_prints_the_table():
         fields = line.split()
         assert all(f != "-" for f in fields[:12]), line  # every figure present
     assert "100-step walk" in out and "speed-up vs scipy Radau" in out
+
+
+def test_kernel_report_counts_the_loops_kernels_lapack_calls_and_sines():
+    """benchmarks/kernels.py's HLO reading on a small compiled program: a loop whose body solves a
+    system (LAPACK) and runs an inner loop with a sine of 6 elements and a solve of its own (a loop
+    without custom calls would be compiled into one function, its body not executed op by op)."""
+    import jax
+    import jax.numpy as jnp
+
+    spec = importlib.util.spec_from_file_location("bench_kernels", REPO_ROOT / "benchmarks" / "kernels.py")
+    k = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(k)
+
+    def inner(x):
+        def body(c):
+            i, y = c
+            return i + 1, jnp.sin(y) * 0.5 + jnp.linalg.solve(jnp.eye(6) * (2.0 + y[1] ** 2), y)
+
+        return jax.lax.while_loop(lambda c: c[0] < (x[0] > -1e9) * 3, body, (0, x))[1]
+
+    def outer(m, x):
+        def body(c):
+            i, y = c
+            y = jnp.linalg.solve(m + jnp.eye(6) * (1.0 + y[0] ** 2), inner(y))
+            return i + 1, y
+
+        return jax.lax.while_loop(lambda c: c[0] < (x[0] > -1e9) * 5, body, (0, x))[1]
+
+    m, x = jnp.eye(6) * 3.0, jnp.linspace(0.1, 0.6, 6)
+    r = k.kernel_report(jax.jit(outer).lower(m, x).compile().as_text())
+    assert "lapack_dgetrf_ffi" in r["custom_calls"]
+    assert r["step body"]["kernels"] > 0
+    sines = [r[b]["transcendental_elements"].get("sine", 0) for b in ("step body", "Newton body") if b in r]
+    assert max(sines) >= 6
