@@ -34,6 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxwalk._trig import sincos
 from jaxwalk.params import WalkerParams
 
 TWO_PI = 2.0 * math.pi
@@ -42,12 +43,13 @@ PHI_RANGE_DEG = (-20.0, 120.0)  # knee working range checked by check_assembly [
 
 def unit(a):
     """Unit vector of direction angle ``a``: ``(sin a, -cos a)`` (shape (..., 2))."""
-    return jnp.stack([jnp.sin(a), -jnp.cos(a)], axis=-1)
+    s, c = sincos(a)
+    return jnp.stack([s, -c], axis=-1)
 
 
 def rot(theta, v):
     """Rotate the 2-vector(s) ``v`` counter-clockwise by ``theta`` [rad]."""
-    c, s = jnp.cos(theta), jnp.sin(theta)
+    s, c = sincos(theta)
     return jnp.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
 
 
@@ -233,9 +235,61 @@ def _series_basis(phi):
     return jnp.cos(t[..., None] * _SERIES_K)
 
 
+# The derivative levels as piecewise polynomials for the simulations: KNEE_PIECES equal pieces of the
+# series' argument s in [-1, 1], on each a polynomial of PIECE_TERMS terms in the local u in [-1, 1]
+# (interpolating the levels at the piece's Chebyshev nodes). Evaluating one is a table lookup and
+# PIECE_TERMS - 1 multiply-adds, where the series costs 64 cosines (XLA:CPU's f64 cos, ~15 ns each: the
+# basis was ~20 % of the four-bar acceleration and libm's cos 17 % of a four-bar walk's time under
+# perf) and a (64 x 15) product. Against the series on the assembly range (Table I knee): ~4e-15
+# (values, first derivative), 5e-15 / 5e-13 / ~4e-11 (second, third, fourth; the levels are ~1-10);
+# 32 pieces of 14 terms leave 2.7e-11 on the third, 16 of 12 7e-8. The table is a fixed linear map of
+# the levels, so it stays differentiable in the links.
+KNEE_PIECES = 32
+PIECE_TERMS = 16
+
+
+def _piece_matrix() -> np.ndarray:
+    """(KNEE_PIECES, PIECE_TERMS, SERIES_TERMS): the local monomial coefficients of each T_k on each piece."""
+    u = np.cos(np.pi * (np.arange(PIECE_TERMS) + 0.5) / PIECE_TERMS)  # local Chebyshev nodes
+    vander = np.vander(u, PIECE_TERMS, increasing=True)
+    out = np.empty((KNEE_PIECES, PIECE_TERMS, SERIES_TERMS))
+    for j in range(KNEE_PIECES):
+        s = -1.0 + (2 * j + 1 + u) / KNEE_PIECES
+        basis = np.cos(np.arccos(np.clip(s, -1.0, 1.0))[:, None] * _SERIES_K[None, :])
+        out[j] = np.linalg.solve(vander, basis)
+    return out
+
+
+_PIECES = _piece_matrix()
+
+
+def knee_series_table(levels):
+    """The derivative levels (:func:`knee_series_levels`, (SERIES_TERMS, 3 SERIES_LEVELS)) as piecewise
+    polynomials: (KNEE_PIECES, PIECE_TERMS, 3 SERIES_LEVELS), what simulations carry."""
+    return jnp.einsum("jdk,kc->jdc", jnp.asarray(_PIECES), levels)
+
+
+def _table_values(phi, table):
+    """The levels at ``phi`` from :func:`knee_series_table`'s pieces (Horner), (..., 3 SERIES_LEVELS)."""
+    s = (2.0 * phi - (_SERIES_LO + _SERIES_HI)) / (_SERIES_HI - _SERIES_LO)
+    x = (jnp.clip(s, -1.0 + _SERIES_EDGE, 1.0 - _SERIES_EDGE) + 1.0) * (0.5 * KNEE_PIECES)
+    j = jnp.clip(jnp.floor(x), 0, KNEE_PIECES - 1).astype(jnp.int32)
+    u = (2.0 * (x - j) - 1.0)[..., None]
+    c = table[j]  # (..., PIECE_TERMS, 3 SERIES_LEVELS)
+    out = c[..., -1, :]
+    for d in range(PIECE_TERMS - 2, -1, -1):
+        out = c[..., d, :] + u * out
+    return out
+
+
 def knee_curve_levels(phi, levels):
-    """:func:`knee_curve` and its phi-derivatives 0..SERIES_LEVELS-1 at ``phi``, (..., SERIES_LEVELS, 3)."""
-    out = _series_basis(phi) @ levels
+    """:func:`knee_curve` and its phi-derivatives 0..SERIES_LEVELS-1 at ``phi``, (..., SERIES_LEVELS, 3).
+
+    Args:
+        levels: :func:`knee_series_levels` (evaluated as the series) or :func:`knee_series_table`
+            (the same functions as piecewise polynomials, what simulations use).
+    """
+    out = _table_values(phi, levels) if levels.ndim == 3 else _series_basis(phi) @ levels
     return out.reshape(out.shape[:-1] + (SERIES_LEVELS, 3))
 
 
@@ -264,9 +318,10 @@ def knee_curve_series(phi, coeffs):
 
     Args:
         phi: four-bar angle [rad].
-        coeffs: (SERIES_TERMS, 3) coefficients (:func:`knee_series`) or the derivative levels of
-            :func:`knee_series_levels` (what simulations carry): both give the same values; with the
-            levels, derivatives in phi are evaluated from the derivative series (:func:`_knee_curve_jet`).
+        coeffs: (SERIES_TERMS, 3) coefficients (:func:`knee_series`), the derivative levels of
+            :func:`knee_series_levels`, or their pieces (:func:`knee_series_table`, what simulations
+            carry): all give the same values (to ~1e-14); with the levels or pieces, derivatives in phi
+            are evaluated from the derivative series (:func:`_knee_curve_jet`).
     """
     if coeffs.shape[-1] == 3:
         return _series_basis(phi) @ coeffs
@@ -276,14 +331,14 @@ def knee_curve_series(phi, coeffs):
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class SeriesParams(WalkerParams):
-    """:class:`~jaxwalk.params.WalkerParams` carrying the four-bar's Chebyshev coefficients.
+    """:class:`~jaxwalk.params.WalkerParams` carrying the four-bar's knee series (as pieces).
 
     Made by :func:`with_knee_series` once at the entry of a simulation, so that the series is
     computed once per call instead of once per kinematics evaluation (it halves the four-bar's
     compiled acceleration). ``replace`` recomputes the coefficients, so they never go stale.
     """
 
-    knee_coeffs: jax.Array = None  # (SERIES_TERMS, 3 SERIES_LEVELS): knee_series_levels
+    knee_coeffs: jax.Array = None  # (KNEE_PIECES, PIECE_TERMS, 3 SERIES_LEVELS): knee_series_table
 
     def replace(self, **changes) -> SeriesParams:
         return with_knee_series(WalkerParams.replace(plain_params(self), **changes))
@@ -298,10 +353,12 @@ def plain_params(p: WalkerParams) -> WalkerParams:
 
 
 def with_knee_series(p: WalkerParams) -> SeriesParams:
-    """``p`` with :func:`knee_series` attached (traceable; recomputed from ``p``'s links)."""
+    """``p`` with its knee series attached as pieces (:func:`knee_series_table`; traceable, recomputed
+    from ``p``'s links)."""
     base = plain_params(p)
     names = [f.name for f in dataclasses.fields(WalkerParams)]
-    return SeriesParams(**{n: getattr(base, n) for n in names}, knee_coeffs=knee_series_levels(base))
+    table = knee_series_table(knee_series_levels(base))
+    return SeriesParams(**{n: getattr(base, n) for n in names}, knee_coeffs=table)
 
 
 def knee_map(theta_f, theta_k, p: WalkerParams, knee: str, exact: bool = False):

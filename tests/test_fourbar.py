@@ -295,9 +295,41 @@ def test_knee_series_equals_the_linkage_with_derivatives(scale_b3):
     np.testing.assert_allclose(ga, gb, rtol=1e-9)
 
 
+# the pieces against the series they interpolate, per derivative level (the levels are ~1-10 in size):
+# values and first derivatives to rounding, the third to 1e-11 (tests against the linkage allow 1e-8)
+PIECES_TOL = (1e-13, 1e-13, 1e-12, 1e-11, 1e-9)
+
+
+@pytest.mark.parametrize("scale_b3", [1.0, 1.3])
+def test_knee_series_pieces_equal_the_series_and_stay_differentiable_in_the_links(scale_b3):
+    p = presets.default_params()
+    p = p.replace(b3=float(p.b3) * scale_b3)
+    p = p.replace(theta_bt=float(fourbar.derive_theta_bt(p)))
+    levels = fourbar.knee_series_levels(p)
+    table = fourbar.knee_series_table(levels)
+    # every piece, its ends included (a piece boundary is where the lookup switches)
+    edges = np.linspace(*fourbar.PHI_RANGE_DEG, fourbar.KNEE_PIECES + 1)
+    phi = jnp.deg2rad(jnp.asarray(np.unique(np.concatenate([np.linspace(-20.0, 120.0, 2801), edges]))))
+    got = jax.jit(fourbar.knee_curve_levels)(phi, table)
+    want = jax.jit(fourbar.knee_curve_levels)(phi, levels)
+    for level, tol in enumerate(PIECES_TOL):
+        err = float(jnp.max(jnp.abs(got[:, level] - want[:, level])))
+        assert err <= tol, (level, err)
+
+    # d/db1 of the knee map through the pieces equals that through the series
+    def tibia(b1, pieces):
+        q = p.replace(b1=b1)
+        lv = fourbar.knee_series_levels(q)
+        return fourbar.knee_curve_series(0.7, fourbar.knee_series_table(lv) if pieces else lv)[0]
+
+    ga, gb = jax.grad(tibia)(p.b1, True), jax.grad(tibia)(p.b1, False)
+    np.testing.assert_allclose(ga, gb, rtol=1e-11)
+
+
 def test_series_params_replace_recomputes_the_coefficients():
     p = fourbar.with_knee_series(presets.default_params())
     q = p.replace(b1=float(p.b1) * 1.05)
     assert isinstance(q, fourbar.SeriesParams)
-    np.testing.assert_allclose(q.knee_coeffs, fourbar.knee_series_levels(fourbar.plain_params(q)), atol=0)
+    want = fourbar.knee_series_table(fourbar.knee_series_levels(fourbar.plain_params(q)))
+    np.testing.assert_allclose(q.knee_coeffs, want, atol=0)
     assert float(jnp.max(jnp.abs(q.knee_coeffs - p.knee_coeffs))) > 1e-6
