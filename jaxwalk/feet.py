@@ -26,20 +26,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxwalk._trig import sincos
 from jaxwalk.fourbar import rot, unit
 from jaxwalk.params import N_FOOT_COEFFS, WalkerParams
 
 
 def support(psi, p: WalkerParams):
     """Support function h(psi) of the foot about its origin [m]."""
-    ellipse = jnp.sqrt((p.foot_a * jnp.sin(psi)) ** 2 + (p.foot_b * jnp.cos(psi)) ** 2)
+    s, c = sincos(psi)
+    ellipse = jnp.sqrt((p.foot_a * s) ** 2 + (p.foot_b * c) ** 2)
     return ellipse + jnp.polyval(p.foot_coeffs[::-1], psi)
 
 
 def boundary_point(psi, p: WalkerParams):
     """Boundary point p(psi) of the foot relative to its origin, tibia frame [m], shape (2,)."""
     h, dh = jax.jvp(lambda s: support(s, p), (psi,), (jnp.ones_like(psi),))
-    return h * unit(psi) + dh * jnp.stack([jnp.cos(psi), jnp.sin(psi)], axis=-1)
+    s, c = sincos(psi)
+    return h * unit(psi) + dh * jnp.stack([c, s], axis=-1)
 
 
 def radius_of_curvature(psi, p: WalkerParams):

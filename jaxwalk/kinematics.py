@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxwalk import feet
+from jaxwalk._trig import sincos
 from jaxwalk.fourbar import knee_map, unit
 from jaxwalk.params import WalkerParams
 
@@ -23,7 +24,8 @@ N_INERTIAL = 14
 
 def normal(a):
     """Forward normal of a link at angle ``a``: ``(cos a, sin a)`` (d unit(a) / da)."""
-    return jnp.stack([jnp.cos(a), jnp.sin(a)], axis=-1)
+    s, c = sincos(a)
+    return jnp.stack([c, s], axis=-1)
 
 
 @jax.tree_util.register_dataclass
