@@ -235,32 +235,35 @@ def _series_basis(phi):
     return jnp.cos(t[..., None] * _SERIES_K)
 
 
-# The derivative levels as piecewise polynomials for the simulations: KNEE_PIECES equal pieces of the
-# series' argument s in [-1, 1], on each a polynomial of PIECE_TERMS terms in the local u in [-1, 1]
-# (interpolating the levels at the piece's Chebyshev nodes). Evaluating one is a table lookup and
-# PIECE_TERMS - 1 multiply-adds, where the series costs 64 cosines (XLA:CPU's f64 cos, ~15 ns each: the
-# basis was ~20 % of the four-bar acceleration and libm's cos 17 % of a four-bar walk's time under
-# perf) and a (64 x 15) product. Against the series on the assembly range (Table I knee): ~4e-15
-# (values, first derivative), 5e-15 / 5e-13 / ~4e-11 (second, third, fourth; the levels are ~1-10);
-# 32 pieces of 14 terms leave 2.7e-11 on the third, 16 of 12 7e-8. The table is a fixed linear map of
-# the levels, so it stays differentiable in the links.
+# The derivative levels as piecewise series for the simulations: KNEE_PIECES equal pieces of the series'
+# argument s in [-1, 1], on each a Chebyshev series of PIECE_TERMS terms in the local u in [-1, 1]
+# (interpolating the levels at the piece's Chebyshev nodes). Evaluating one is a table lookup, 16
+# cosines and a (16 x 15) product, where the whole range's series costs 64 cosines (XLA:CPU's f64 cos,
+# ~15 ns each: the basis was ~20 % of the four-bar acceleration, libm's cos 17 % of a four-bar walk's
+# time under perf) and a (64 x 15) product. Against that series on the assembly range (Table I knee):
+# 1.4e-14, 8e-15, 6e-15, 5e-13, 5e-11 for the map and its first four derivatives (the levels are
+# ~1-10). Local monomials evaluated by Horner ran as fast but made the four-bar periodic-gait solver's
+# compile 20 s longer (more operations per evaluation in a program that evaluates the field in many
+# places). The table is a fixed linear map of the levels, so it stays differentiable in the links.
 KNEE_PIECES = 32
 PIECE_TERMS = 16
 
 
 def _piece_matrix() -> np.ndarray:
-    """(KNEE_PIECES, PIECE_TERMS, SERIES_TERMS): the local monomial coefficients of each T_k on each piece."""
-    u = np.cos(np.pi * (np.arange(PIECE_TERMS) + 0.5) / PIECE_TERMS)  # local Chebyshev nodes
-    vander = np.vander(u, PIECE_TERMS, increasing=True)
+    """(KNEE_PIECES, PIECE_TERMS, SERIES_TERMS): each T_k's local Chebyshev coefficients on each piece."""
+    theta = np.pi * (np.arange(PIECE_TERMS) + 0.5) / PIECE_TERMS
+    u = np.cos(theta)  # the local Chebyshev nodes
+    dct = 2.0 / PIECE_TERMS * np.cos(np.outer(np.arange(PIECE_TERMS), theta))
+    dct[0] *= 0.5
     out = np.empty((KNEE_PIECES, PIECE_TERMS, SERIES_TERMS))
     for j in range(KNEE_PIECES):
         s = -1.0 + (2 * j + 1 + u) / KNEE_PIECES
-        basis = np.cos(np.arccos(np.clip(s, -1.0, 1.0))[:, None] * _SERIES_K[None, :])
-        out[j] = np.linalg.solve(vander, basis)
+        out[j] = dct @ np.cos(np.arccos(np.clip(s, -1.0, 1.0))[:, None] * _SERIES_K[None, :])
     return out
 
 
 _PIECES = _piece_matrix()
+_PIECE_K = np.arange(PIECE_TERMS, dtype=float)
 
 
 def knee_series_table(levels):
@@ -270,16 +273,13 @@ def knee_series_table(levels):
 
 
 def _table_values(phi, table):
-    """The levels at ``phi`` from :func:`knee_series_table`'s pieces (Horner), (..., 3 SERIES_LEVELS)."""
+    """The levels at ``phi`` from :func:`knee_series_table`'s pieces, (..., 3 SERIES_LEVELS)."""
     s = (2.0 * phi - (_SERIES_LO + _SERIES_HI)) / (_SERIES_HI - _SERIES_LO)
     x = (jnp.clip(s, -1.0 + _SERIES_EDGE, 1.0 - _SERIES_EDGE) + 1.0) * (0.5 * KNEE_PIECES)
     j = jnp.clip(jnp.floor(x), 0, KNEE_PIECES - 1).astype(jnp.int32)
-    u = (2.0 * (x - j) - 1.0)[..., None]
-    c = table[j]  # (..., PIECE_TERMS, 3 SERIES_LEVELS)
-    out = c[..., -1, :]
-    for d in range(PIECE_TERMS - 2, -1, -1):
-        out = c[..., d, :] + u * out
-    return out
+    u = jnp.clip(2.0 * (x - j) - 1.0, -1.0, 1.0)
+    basis = jnp.cos(jnp.arccos(u)[..., None] * _PIECE_K)  # (..., PIECE_TERMS)
+    return jnp.einsum("...d,...dc->...c", basis, table[j])
 
 
 def knee_curve_levels(phi, levels):
