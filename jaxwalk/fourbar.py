@@ -267,13 +267,18 @@ _PIECE_K = np.arange(PIECE_TERMS, dtype=float)
 
 
 def knee_series_table(levels):
-    """The derivative levels (:func:`knee_series_levels`, (SERIES_TERMS, 3 SERIES_LEVELS)) as piecewise
-    polynomials: (KNEE_PIECES, PIECE_TERMS, 3 SERIES_LEVELS), what simulations carry."""
+    """The derivative levels (:func:`knee_series_levels`, (SERIES_TERMS, 3 SERIES_LEVELS)) in pieces,
+    each a local Chebyshev series: (KNEE_PIECES, PIECE_TERMS, 3 SERIES_LEVELS), what simulations carry."""
     return jnp.einsum("jdk,kc->jdc", jnp.asarray(_PIECES), levels)
 
 
 def _table_values(phi, table):
-    """The levels at ``phi`` from :func:`knee_series_table`'s pieces, (..., 3 SERIES_LEVELS)."""
+    """The levels at ``phi`` from :func:`knee_series_table`'s pieces, (..., 3 SERIES_LEVELS).
+
+    As :func:`_series_basis`, only evaluated at stop_gradient'ed angles by the simulations
+    (:func:`_knee_curve_jet`, whose phi-derivatives come from the levels): the local ``arccos`` has a
+    singular derivative at each piece's ends, which is therefore never taken.
+    """
     s = (2.0 * phi - (_SERIES_LO + _SERIES_HI)) / (_SERIES_HI - _SERIES_LO)
     x = (jnp.clip(s, -1.0 + _SERIES_EDGE, 1.0 - _SERIES_EDGE) + 1.0) * (0.5 * KNEE_PIECES)
     j = jnp.clip(jnp.floor(x), 0, KNEE_PIECES - 1).astype(jnp.int32)
@@ -287,7 +292,7 @@ def knee_curve_levels(phi, levels):
 
     Args:
         levels: :func:`knee_series_levels` (evaluated as the series) or :func:`knee_series_table`
-            (the same functions as piecewise polynomials, what simulations use).
+            (the same functions in pieces, what simulations use).
     """
     out = _table_values(phi, levels) if levels.ndim == 3 else _series_basis(phi) @ levels
     return out.reshape(out.shape[:-1] + (SERIES_LEVELS, 3))
