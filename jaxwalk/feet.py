@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxwalk._trig import sincos
-from jaxwalk.fourbar import rot, unit
+from jaxwalk.fourbar import rot
 from jaxwalk.params import N_FOOT_COEFFS, WalkerParams
 
 
@@ -42,7 +42,7 @@ def boundary_point(psi, p: WalkerParams):
     """Boundary point p(psi) of the foot relative to its origin, tibia frame [m], shape (2,)."""
     h, dh = jax.jvp(lambda s: support(s, p), (psi,), (jnp.ones_like(psi),))
     s, c = sincos(psi)
-    return h * unit(psi) + dh * jnp.stack([c, s], axis=-1)
+    return h * jnp.stack([s, -c], axis=-1) + dh * jnp.stack([c, s], axis=-1)  # h unit(psi) + h' unit'(psi)
 
 
 def radius_of_curvature(psi, p: WalkerParams):

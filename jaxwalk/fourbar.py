@@ -222,6 +222,12 @@ def knee_series_levels(p_or_coeffs):
     return jnp.concatenate(levels, axis=1)
 
 
+def _series_argument(phi):
+    """phi mapped to the series' argument s in [-1, 1], clipped _SERIES_EDGE inside its ends."""
+    s = (2.0 * phi - (_SERIES_LO + _SERIES_HI)) / (_SERIES_HI - _SERIES_LO)
+    return jnp.clip(s, -1.0 + _SERIES_EDGE, 1.0 - _SERIES_EDGE)
+
+
 def _series_basis(phi):
     """Chebyshev polynomials T_k(s) = cos(k arccos s) of phi mapped to s in [-1, 1], (..., SERIES_TERMS).
 
@@ -230,9 +236,7 @@ def _series_basis(phi):
     angles by the simulations (:func:`_knee_curve_jet`), so arccos' singular derivative at the ends is
     never taken there. Outside the range the argument is clipped (simulations flag a knee there).
     """
-    s = (2.0 * phi - (_SERIES_LO + _SERIES_HI)) / (_SERIES_HI - _SERIES_LO)
-    t = jnp.arccos(jnp.clip(s, -1.0 + _SERIES_EDGE, 1.0 - _SERIES_EDGE))
-    return jnp.cos(t[..., None] * _SERIES_K)
+    return jnp.cos(jnp.arccos(_series_argument(phi))[..., None] * _SERIES_K)
 
 
 # The derivative levels as piecewise series for the simulations: KNEE_PIECES equal pieces of the series'
@@ -279,8 +283,7 @@ def _table_values(phi, table):
     (:func:`_knee_curve_jet`, whose phi-derivatives come from the levels): the local ``arccos`` has a
     singular derivative at each piece's ends, which is therefore never taken.
     """
-    s = (2.0 * phi - (_SERIES_LO + _SERIES_HI)) / (_SERIES_HI - _SERIES_LO)
-    x = (jnp.clip(s, -1.0 + _SERIES_EDGE, 1.0 - _SERIES_EDGE) + 1.0) * (0.5 * KNEE_PIECES)
+    x = (_series_argument(phi) + 1.0) * (0.5 * KNEE_PIECES)
     j = jnp.clip(jnp.floor(x), 0, KNEE_PIECES - 1).astype(jnp.int32)
     u = jnp.clip(2.0 * (x - j) - 1.0, -1.0, 1.0)
     basis = jnp.cos(jnp.arccos(u)[..., None] * _PIECE_K)  # (..., PIECE_TERMS)
