@@ -17,6 +17,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
 @jax.tree_util.register_dataclass
@@ -26,11 +27,14 @@ class FixedPoint:
 
     Attributes:
         x: the fixed point (n,) (differentiable in ``params``, IFT).
-        residual: ``max |P(x) - x|`` at the returned x (differentiable).
+        residual: ``max |P(z) - z|`` at Newton's last evaluated iterate ``z``, of which ``x`` is the
+            Newton update (differentiable).
         converged: ``residual <= tol``.
-        jacobian: ``dP/dx`` at x (n, n) (not differentiated: see :func:`find_fixed_point`).
+        jacobian: ``dP/dx`` at z (n, n) (not differentiated: see :func:`find_fixed_point`).
         multipliers: eigenvalues of ``jacobian`` sorted by decreasing magnitude (complex, (n,)).
-        aux: the map's auxiliary output at x (``has_aux=True``; differentiable), else None.
+        aux: the map's auxiliary output at z (``has_aux=True``; differentiable), else None.
+
+    With ``differentiable_multipliers``, ``z`` is ``x`` itself (the map is evaluated again there).
     """
 
     x: jax.Array
@@ -99,15 +103,37 @@ def newton(linearize, x0, extras0, *, iters: int, tol: float):
     return x, extras, rnorm
 
 
-def _implicit_root(residual, solve, params, x0):
-    """``(x, aux) = solve(params, x0)``, a root of ``residual(x, params)``, differentiable in params (IFT).
+def _inexact(leaf) -> bool:
+    return jnp.issubdtype(jnp.result_type(leaf), jnp.inexact)
 
-    ``dx = -(dr/dx)^-1 (dr/dparams . dparams)`` at the root, with ``dr/dx`` from ``jax.jacfwd``; ``aux`` and
-    the guess carry no derivative. A ``jax.custom_jvp``: its rule is traced only when something
-    differentiates. (``jax.lax.custom_root`` traces the linearised residual and the tangent solve on
-    every call, differentiated or not: for the walker's step map that is a forward-mode trace of the
-    whole map, 24 of the 51 s that tracing the pin walker's periodic-gait program took, one core.)
-    Reverse mode works where the map's jvp can be transposed, as for ``custom_root``.
+
+def _linearized_map(full_map, x, pp):
+    """``(P(x), aux)`` and the derivatives of its floating-point leaves along x, from one forward pass.
+
+    Returns ``(jacs, out)``: ``out = full_map(x, pp)``; ``jacs`` lists ``d leaf / dx`` (``leaf.shape + (n,)``)
+    for each inexact leaf of ``out`` in ``jax.tree.leaves`` order (the first is ``dP/dx``).
+    """
+
+    def both(z):
+        out = full_map(z, pp)
+        return [leaf for leaf in jax.tree.leaves(out) if _inexact(leaf)], out
+
+    return jax.jacfwd(both, has_aux=True)(x)
+
+
+def _implicit_root(full_map, solve, params, x0):
+    """The fixed point of ``full_map`` (``(x, pp) -> (P(x), aux)``) and the map's output there,
+    differentiable in params (IFT).
+
+    ``solve(params, x0) -> (x, (z, jacs, out))``: the root ``x`` (Newton's last update included), the
+    last evaluated iterate ``z`` (within the tolerance of ``x``), ``out = full_map(z, params)`` and
+    ``jacs`` its derivatives along z (:func:`_linearized_map`). The tangents reuse those derivatives:
+    ``dx = -(dP/dx - I)^-1 (dP/dp . dp)`` and ``d out = (d out/dx) dx + d out/dp . dp``, with the
+    parameter derivatives from one ``jax.jvp`` of the map at ``z``: the only pass the tangents add, and
+    only when something differentiates (a ``jax.custom_jvp``; ``jax.lax.custom_root`` traces the
+    linearised residual and the tangent solve on every call, differentiated or not). The
+    derivatives ``jacs`` themselves carry none. Reverse mode works where the map's jvp can be
+    transposed, as for ``custom_root``.
     """
 
     @jax.custom_jvp
@@ -118,11 +144,17 @@ def _implicit_root(residual, solve, params, x0):
     def root_jvp(primals, tangents):
         pp, z0 = primals
         dpp, _ = tangents
-        x, aux = root(pp, z0)
-        rhs = jax.jvp(lambda q: residual(x, q), (pp,), (dpp,))[1]
-        a = jax.jacfwd(lambda z: residual(z, pp))(x)
-        dx = -jnp.linalg.solve(a, rhs)
-        return (x, aux), (dx, jax.tree.map(jnp.zeros_like, aux))
+        x, (z, jacs, out) = root(pp, z0)
+        d_out = jax.jvp(lambda q: full_map(z, q), (pp,), (dpp,))[1]
+        leaves, treedef = jax.tree.flatten(d_out)
+        d_p = [leaf for leaf in leaves if _inexact(leaf)]
+        n = x.shape[0]
+        dx = -jnp.linalg.solve(jacs[0] - jnp.eye(n, dtype=x.dtype), d_p[0])
+        d_float = iter([d + j @ dx for d, j in zip(d_p, jacs, strict=True)])
+        d_leaves = [next(d_float) if _inexact(leaf) else leaf for leaf in leaves]
+        zero = lambda a: jnp.zeros_like(a) if _inexact(a) else np.zeros(np.shape(a), jax.dtypes.float0)  # noqa: E731
+        d_extra = (dx, jax.tree.map(zero, jacs), jax.tree.unflatten(treedef, d_leaves))
+        return (x, (z, jacs, out)), (dx, d_extra)
 
     return root(params, x0)
 
@@ -140,13 +172,15 @@ def find_fixed_point(
 ):
     """Newton's method for ``P(x, params) = x``, differentiable in ``params`` (IFT).
 
-    Each Newton iteration evaluates ``P`` and ``dP/dx`` in one forward-mode pass; the iteration that
-    finds the residual below ``tol`` has the Jacobian at the fixed point, which gives the Floquet
-    multipliers at no extra cost, and still takes its Newton update (a free polish: the returned
-    point's residual is then near the map's rounding level, 1e-13 for the walker, not just below
-    ``tol``). Those are outside the differentiated path (the root's auxiliary
-    output): their derivatives are zero unless ``differentiable_multipliers`` recomputes
-    ``dP/dx`` at the root (its derivatives then need second derivatives of the map).
+    Each Newton iteration evaluates ``P``, ``dP/dx`` (and the derivatives of ``aux``) in one
+    forward-mode pass. The iteration that finds the residual below ``tol`` is the last evaluated
+    one: its map value, ``aux``, residual and Jacobian (the Floquet multipliers) are returned, and it
+    still takes its Newton update (a free polish: the returned ``x`` is then accurate to the map's
+    rounding, 1e-13 for the walker, not just to ``tol``). So nothing is evaluated at the root itself:
+    ``residual``, ``aux`` and ``jacobian`` belong to a point within ``tol`` of ``x``. The multipliers
+    are outside the differentiated path: their derivatives are zero unless
+    ``differentiable_multipliers`` recomputes ``dP/dx`` (and ``aux``) at the root (its derivatives
+    then need second derivatives of the map).
 
     Args:
         step_map: pure function ``(x, params) -> x_next`` (jittable), or ``-> (x_next, aux)`` with
@@ -158,42 +192,41 @@ def find_fixed_point(
         iters: Newton budget (the loop stops once the residual is below ``tol``).
         tol: residual ``max |P(x) - x|`` below which Newton stops and the result counts as converged.
         n_trivial: number of trivial (zero) multipliers to drop.
-        has_aux: static; the map returns ``(x_next, aux)``; ``aux`` at the root is returned,
-            differentiable (e.g. the step period).
+        has_aux: static; the map returns ``(x_next, aux)``; ``aux`` of the last evaluated iterate is
+            returned, differentiable (e.g. the step period).
         differentiable_multipliers: static; see above.
     Returns:
         :class:`FixedPoint`. Never raises inside traced code: check ``converged``.
     """
 
+    # one trace of the map serves the extras' shapes below and every later call (jit caches it)
+    @jax.jit
     def full_map(x, pp):
         out = step_map(x, pp)
         return out if has_aux else (out, None)
 
-    def full(x):
-        return full_map(x, params)
+    x0 = jnp.asarray(x0)
+    n = x0.shape[0]
 
-    def solve(f, x_init):
+    def solve(pp, x_init):
         # (``solve`` is never differentiated: _implicit_root differentiates the root instead)
-        n = x_init.shape[0]
+        def linearize(z):
+            jacs, out = _linearized_map(full_map, z, pp)
+            return jacs[0] - jnp.eye(n, dtype=z.dtype), out[0] - z, (z, jacs, out)
 
-        def linearize(x):
-            jac, r = _jacfwd_and_value(f, x)
-            return jac, r, jac
+        out = jax.eval_shape(full_map, x_init, pp)  # abstract: jit keeps the trace for the loop's pass
+        jacs = [jax.ShapeDtypeStruct(a.shape + (n,), a.dtype) for a in jax.tree.leaves(out) if _inexact(a)]
+        fill = lambda a: jnp.full(a.shape, jnp.nan if _inexact(a) else 0, a.dtype)  # noqa: E731
+        extras0 = jax.tree.map(fill, (x_init, jacs, out))
+        x, extras, _ = newton(linearize, x_init, extras0, iters=iters, tol=tol)
+        return x, extras
 
-        x, jac, _ = newton(linearize, x_init, jnp.full((n, n), jnp.nan, x_init.dtype), iters=iters, tol=tol)
-        return x, jac + jnp.eye(n, dtype=x.dtype)  # d(P - x)/dx + I = dP/dx
-
-    def residual(z, pp):
-        return full_map(z, pp)[0] - z
-
-    x, jac = _implicit_root(
-        residual, lambda pp, z0: solve(lambda z: residual(z, pp), z0), params, jnp.asarray(x0)
-    )
+    x, (z, jacs, (x_next, aux)) = _implicit_root(full_map, solve, params, x0)
+    jac = jacs[0]
     if differentiable_multipliers:
-        jac, (x_next, aux) = _jacfwd_and_value(full, x, has_aux=True)
-    else:
-        x_next, aux = full(x)
-    res = jnp.max(jnp.abs(x_next - x))
+        (jac, *_), (x_next, aux) = _linearized_map(full_map, x, params)
+        z = x
+    res = jnp.max(jnp.abs(x_next - z))
     return FixedPoint(
         x=x,
         residual=res,

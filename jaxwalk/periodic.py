@@ -39,7 +39,10 @@ class PeriodicGait:
 
     Attributes:
         x: reduced section state (10,) at touchdown (legs relabelled: leg 1 touches down).
-        residual: ``max |P(x) - x|``.
+        residual: ``max |P(z) - z|`` at Newton's last evaluated iterate ``z`` (<= ``tol`` when
+            converged); ``x`` is that iterate after its Newton update, so it is nearer the fixed point.
+            period, dissipated, advance, cot, multipliers and jacobian are those of ``z``, within
+            ``tol`` of ``x`` (:func:`jaxwalk.limit_cycle.find_fixed_point`).
         converged: ``residual <= tol`` of the solve.
         multipliers: Floquet multipliers (complex, (10,)), by decreasing magnitude.
         period: step period [s].
@@ -47,7 +50,7 @@ class PeriodicGait:
         advance: hip displacement along the slope per step (the step length) [m].
         cot: cost of transport ``dissipated / (weight * advance)`` [-] (= sin|slope| on a periodic
             gait: the energy identity).
-        jacobian: the step map's Jacobian at ``x`` (10, 10).
+        jacobian: the step map's Jacobian (10, 10) at ``z``.
     """
 
     x: jax.Array
