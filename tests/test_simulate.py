@@ -29,7 +29,8 @@ def test_vmap_over_slopes_equals_single_calls():
 def test_fall_is_flagged_and_state_stays_finite():
     p = default_params()
     q = jnp.array([0.0, 0.3, 0.2, 0.0, -0.2, 0.0])  # hip far below the leg length
-    tr = simulate_steps(p, make_state(q, jnp.zeros(6)), WalkerConfig(knee="pin"), 3, 20)
+    # the (4, 50) grid of test_vmap_over_slopes_equals_single_calls: one compiled program for both
+    tr = simulate_steps(p, make_state(q, jnp.zeros(6)), WalkerConfig(knee="pin"), 4, 50)
     assert int(tr.status[-1]) & HIP_LOW
     assert int(tr.status[-1]) & FATAL
     for leaf in jax.tree_util.tree_leaves(tr):
@@ -109,9 +110,10 @@ def test_vmapped_adaptive_equals_single_calls():
     cfg = WalkerConfig(knee="pin")
     s0 = initial_state(p, "pin")
     slopes = jnp.deg2rad(jnp.array([-0.8, -1.2]))
-    batched = jax.vmap(lambda s: simulate_adaptive(p.replace(slope=s), s0, cfg, 10, 0.01))(slopes)
+    # 30 samples: the single calls share their compiled program with the next test's coarse run
+    batched = jax.vmap(lambda s: simulate_adaptive(p.replace(slope=s), s0, cfg, 30, 0.01))(slopes)
     for i, s in enumerate(slopes):
-        single = simulate_adaptive(p.replace(slope=s), s0, cfg, 10, 0.01)
+        single = simulate_adaptive(p.replace(slope=s), s0, cfg, 30, 0.01)
         np.testing.assert_allclose(batched.q[i], single.q, atol=VMAP_TOL, rtol=0)
 
 
