@@ -30,8 +30,9 @@ import jax
 import jax.numpy as jnp
 
 from jaxwalk import contact, dynamics, feet
-from jaxwalk.fourbar import knee_map, rot, unit
-from jaxwalk.kinematics import gravity_vector, lowest_points, normal
+from jaxwalk._trig import sincos
+from jaxwalk.fourbar import knee_map
+from jaxwalk.kinematics import gravity_vector, lowest_points
 from jaxwalk.params import WalkerConfig, WalkerParams
 
 # rows of a leg's coordinates r(x) (relative to the hip): femur com (x, y), theta_f, tibia com (x, y),
@@ -39,27 +40,32 @@ from jaxwalk.params import WalkerConfig, WalkerParams
 _FEM, _TIB, _FOOT = slice(0, 2), slice(3, 5), slice(6, 8)
 
 
-def _leg_coords(x, psi, p: WalkerParams, knee: str):
+def _leg_coords(x, foot_v, p: WalkerParams, knee: str):
     """One leg's coordinates relative to the hip as a function of ``x = (theta_f, theta_k)``, shape (8,).
 
-    ``psi`` is the foot's contact normal angle, held fixed: the foot row is the *material* point that is
-    in contact, whose velocity the friction and damping act on.
+    ``foot_v`` is the foot's contact point in the tibia frame relative to the ankle (the boundary
+    point of the contact normal angle psi, :func:`jaxwalk.feet.foot_point`), held fixed: the foot row
+    is the *material* point that is in contact, whose velocity the friction and damping act on.
     """
     theta_f, phi = x[0], x[1]
     theta_t, dk = knee_map(theta_f, phi, p, knee)
-    knee_t = p.L_f * unit(theta_f) + dk
-    femur = (p.L_f - p.l_f) * unit(theta_f)
-    tibia = knee_t + p.l_ty * unit(theta_t) + p.l_tx * normal(theta_t)
-    foot = knee_t + p.L_t * unit(theta_t) + rot(theta_t, feet.origin(p) + feet.boundary_point(psi, p))
+    s, c = sincos(jnp.stack([theta_f, theta_t]))  # one call for both angles (fewer to trace under AD)
+    u_f, u_t = jnp.stack([s[0], -c[0]]), jnp.stack([s[1], -c[1]])  # unit(theta_f), unit(theta_t)
+    knee_t = p.L_f * u_f + dk
+    femur = (p.L_f - p.l_f) * u_f
+    tibia = knee_t + p.l_ty * u_t + p.l_tx * jnp.stack([c[1], s[1]])  # normal(theta_t)
+    foot_w = jnp.stack([c[1] * foot_v[0] - s[1] * foot_v[1], s[1] * foot_v[0] + c[1] * foot_v[1]])
+    foot = knee_t + p.L_t * u_t + foot_w  # rot(theta_t, foot_v)
     return jnp.concatenate([femur, theta_f[None], tibia, theta_t[None], foot])
 
 
 def _leg_pass(x, u, p: WalkerParams, knee: str):
     """(r (8,), J u (8,), J (8, 2), H u (8, 2)) of one leg at angles ``x`` and angular velocity ``u``."""
     psi = feet.contact_psi(knee_map(x[0], x[1], p, knee)[0], p)
+    foot_v = feet.origin(p) + feet.boundary_point(psi, p)  # outside the derivatives: psi is held fixed
 
     def tangent(y):
-        out = jax.jvp(lambda z: _leg_coords(z, psi, p, knee), (y,), (u,))
+        out = jax.jvp(lambda z: _leg_coords(z, foot_v, p, knee), (y,), (u,))
         return out, out
 
     (jac, hu), (r, rd) = jax.jacfwd(tangent, has_aux=True)(x)

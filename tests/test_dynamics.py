@@ -114,6 +114,7 @@ def test_passive_with_kneecap_damping_and_no_contact(knee):
 # contact.generalized_forces, the reference it replaces on the hot path): the same equations written
 # differently, so they agree to round-off; the stiff Jacobian drops the O(|F| L) term d J_f^T/dq F
 FIELD_RTOL = 1e-11  # accelerations and forces, relative to their largest entry
+ROUNDING_RTOL = 1e-13  # one computation in two compiled programs, relative to the largest entry
 KQ_RTOL = 0.05  # d qdd/dq: the dropped term, measured 1.2 % of the largest entry at 200 N of contact
 KV_RTOL = 1e-10  # d qdd/dqd: nothing dropped
 
@@ -150,6 +151,7 @@ def test_one_pass_field_equals_the_generic_assembly(knee):
     kq_ref, kv_ref = k_ref[:, :6], k_ref[:, 6:]
     np.testing.assert_allclose(kv, kv_ref, rtol=0, atol=KV_RTOL * float(jnp.max(jnp.abs(kv_ref))))
     np.testing.assert_allclose(kq, kq_ref, rtol=0, atol=KQ_RTOL * float(jnp.max(jnp.abs(kq_ref))))
+    # the same pass compiled in two programs: XLA may fuse (and contract multiply-adds) differently
     qdd2, _, (kq2, kv2) = _compiled(walker.field_and_jacobian)(q, qd, p, cfg)
-    np.testing.assert_array_equal(qdd2, qdd)
-    np.testing.assert_array_equal(kq2, kq)
+    np.testing.assert_allclose(qdd2, qdd, rtol=0, atol=ROUNDING_RTOL * float(jnp.max(jnp.abs(qdd))))
+    np.testing.assert_allclose(kq2, kq, rtol=0, atol=ROUNDING_RTOL * float(jnp.max(jnp.abs(kq))))
