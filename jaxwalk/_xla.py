@@ -26,8 +26,19 @@ took 6.00 s with the pool and 5.97 s without. Compiles are unchanged (the pin pe
 33.7 and 34.6 s). The program XLA compiles depends on the thread count, so results agree to rounding
 (the four-bar walk's identically; the pin's 100 steps, which amplify rounding, end 0.18 mm apart).
 
+**YNNPACK fusions off** (``--xla_cpu_experimental_ynn_fusion_type=``, an empty list). In batched
+programs (``vmap``: sweeps, the protocol's walks, ``jax.jacfwd``'s tangents) XLA:CPU 0.10 hands small
+reductions and products (the field's multiply-and-sum matrix products, :mod:`jaxwalk._trig`'s
+materialising sums) to YNNPACK, one library call each, outside the surrounding fusions: under ``perf``
+a vmapped batch of 64 pin walkers spent 8.8 % in YNNPACK's multiply and 3.2 % in its sum kernels. Without
+them, the same batch (2 s, the default walker at slopes -1.2 to -0.8 deg) ran in 1.18 / 1.33 s against
+1.53 / 1.80 s (pin, two rounds alternating, fresh processes) and 2.04 / 2.64 s against 2.18 / 3.09 s
+(four-bar); single walks are unchanged (0.35-0.37 s pin), the same steps, end states equal (pin) or
+3e-14 apart (four-bar). (Another project reported YNNPACK fusions miscompiling large float64 batches
+in jaxlib 0.11 and turned them off the same way.)
+
 Each is left alone when the user set it (``XLA_FLAGS`` names the flag, ``PJRT_NPROC`` is set), and
-both when ``JAXWALK_KEEP_XLA_FLAGS`` is set.
+all when ``JAXWALK_KEEP_XLA_FLAGS`` is set.
 XLA reads ``XLA_FLAGS`` once, when its backend starts: importing jaxwalk after JAX has run a
 computation is too late (a warning says so).
 """
@@ -38,27 +49,35 @@ import os
 import sys
 import warnings
 
-FLAG = "--xla_cpu_use_fusion_emitters=false"
+#: the XLA flags jaxwalk sets (each unless ``XLA_FLAGS`` already names it); :data:`FLAG` is the one
+#: large four-bar programs need to compile at all
+FLAGS = ("--xla_cpu_use_fusion_emitters=false", "--xla_cpu_experimental_ynn_fusion_type=")
+FLAG = FLAGS[0]
 #: XLA:CPU's threads per device (its intra-op pool), read from ``PJRT_NPROC`` when the backend starts
 THREADS = "1"
 
 
+def _name(flag: str) -> str:
+    return flag.lstrip("-").split("=", 1)[0]
+
+
 def configure(environ=None) -> bool:
-    """Add :data:`FLAG` to ``XLA_FLAGS`` and set ``PJRT_NPROC`` (:data:`THREADS`), each unless the user
-    set it; returns whether the flag was added."""
+    """Add each of :data:`FLAGS` to ``XLA_FLAGS`` and set ``PJRT_NPROC`` (:data:`THREADS`), each unless
+    the user set it; returns whether a flag was added."""
     live = environ is None
     environ = os.environ if live else environ
     if environ.get("JAXWALK_KEEP_XLA_FLAGS"):
         return False
     environ.setdefault("PJRT_NPROC", THREADS)
     flags = environ.get("XLA_FLAGS", "")
-    if "xla_cpu_use_fusion_emitters" in flags:
+    added = [f for f in FLAGS if _name(f) not in flags]
+    if not added:
         return False
-    environ["XLA_FLAGS"] = f"{flags} {FLAG}".strip()
+    environ["XLA_FLAGS"] = " ".join([flags, *added]).strip()
     if live and _backend_running():
         warnings.warn(
             "jaxwalk was imported after JAX started its backend, so XLA ignores "
-            f"XLA_FLAGS={FLAG}; the four-bar walker's large programs may then crash XLA:CPU "
+            f"XLA_FLAGS={' '.join(added)}; the four-bar walker's large programs may then crash XLA:CPU "
             "(see jaxwalk/_xla.py). Import jaxwalk before running any JAX computation.",
             RuntimeWarning,
             stacklevel=3,
