@@ -604,7 +604,10 @@ def simulate_adaptive(
             acc = (jnp.maximum(emax, e), jnp.maximum(fmax, f), n, nrej + (~accept))
             return jax.lax.while_loop(needs_emit, emit, (new, pv, h_next, hist, k, acc, buf))
 
-        st, prev, h, hist, k, acc, buf = jax.lax.while_loop(cond, body, (*carry, buffers()))
+        # first the samples the last step of the previous window already passed (a step longer than
+        # the output interval can cross into this window), then the steps
+        start = jax.lax.while_loop(needs_emit, emit, (*carry, buffers()))
+        st, prev, h, hist, k, acc, buf = jax.lax.while_loop(cond, body, start)
         # a member that stopped (failed) keeps its state: the rest of its samples, with empty counters
         ks = w * window + jnp.arange(window)
         rest = ks >= k

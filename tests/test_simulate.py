@@ -118,19 +118,22 @@ def test_vmapped_adaptive_equals_single_calls():
 
 
 def test_adaptive_samples_do_not_change_the_steps_and_several_fit_in_one_step():
-    """Samples are written as the steps pass them: a 1 ms output grid (several samples per step in free
-    swing) takes the same steps as the 10 ms one, and its every tenth sample is the 10 ms run's."""
-    from jaxwalk.simulate import simulate_adaptive
+    """Samples are written as the steps pass them: a 0.02 ms output grid (up to 250 samples per step in
+    free swing) takes the same steps as the 10 ms one, and its every 500th sample is the 10 ms run's. Its
+    windows of samples (``SAMPLES_PER_WINDOW``) last 1 ms, so one step can pass several windows: their
+    samples are written from that step before a window takes a step of its own."""
+    from jaxwalk.simulate import SAMPLES_PER_WINDOW, simulate_adaptive
 
     p, cfg = default_params(), WalkerConfig(knee="pin")
     s0 = initial_state(p, "pin")
     coarse = simulate_adaptive(p, s0, cfg, 30, 0.01)
-    fine = simulate_adaptive(p, s0, cfg, 300, 0.001)
+    fine = simulate_adaptive(p, s0, cfg, 15000, 2e-5)
+    assert SAMPLES_PER_WINDOW * 2e-5 < float(p.dt_max)  # a step as long as dt_max passes a window
     assert int(fine.n_steps.sum()) == int(coarse.n_steps.sum())
     assert np.any(np.asarray(fine.n_steps[1:]) == 0)  # intervals that no step started in
-    np.testing.assert_allclose(fine.t[::10], coarse.t, atol=1e-15, rtol=0)
-    np.testing.assert_allclose(fine.q[::10], coarse.q, atol=1e-12, rtol=0)
-    np.testing.assert_allclose(fine.grf[::10], coarse.grf, atol=1e-6, rtol=1e-9)
+    np.testing.assert_allclose(fine.t[::500], coarse.t, atol=1e-15, rtol=0)
+    np.testing.assert_allclose(fine.q[::500], coarse.q, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(fine.grf[::500], coarse.grf, atol=1e-6, rtol=1e-9)
     np.testing.assert_allclose(fine.final.q, coarse.final.q, atol=1e-12, rtol=0)
 
 
