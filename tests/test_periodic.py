@@ -4,8 +4,8 @@ Two compiled functions per knee: the solver of ``jaxwalk gait`` (:func:`jaxwalk.
 with the command's test) for the gait and the re-solves of the central differences, and ``jax.jvp`` of
 the periodic-gait solve along a parameter direction for the implicit derivative of the step period.
 The pin walker's gait, drift, energy and command tests run in the default suite (one solver
-compilation, a few minutes with a cold cache); the implicit-gradient checks and the four-bar walker are
-``slow`` (``python -m pytest -q -m slow``): each adds compilations of 5-15 min on 2 cores.
+compilation, about a minute with a cold cache); the implicit-gradient checks and the four-bar walker are
+``slow`` (``python -m pytest -q -m slow``): each adds compilations of 2-4 min on 2 cores.
 """
 
 import functools
@@ -132,7 +132,7 @@ def test_pin_step_map_is_smooth_in_the_slope(pin):
     assert np.max(np.abs(period - fit)) < 1e-10
 
 
-@pytest.mark.slow  # the jvp of the solve is a second large compilation (5-15 min on 2 cores)
+@pytest.mark.slow  # the jvp of the solve is a second large compilation (100 s at e4ef46a, one process)
 def test_pin_implicit_gradient_wrt_slope_and_b1(pin):
     p, cfg, g = pin
     grad, fd = check_gradient(g, p, cfg, "slope")
@@ -162,9 +162,9 @@ def test_gait_command_prints_and_writes_the_gait(pin, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_fourbar_periodic_gait_drift_energy_and_gradients():
-    """~17 min on 2 cores, mostly compilation. Before jaxwalk/_xla.py switched XLA:CPU's fusion
-    emitters off, six runs in a row died by SIGSEGV (a stack overflow in XLA's JIT linker, found with
-    gdb); with the flag it passed (1021 s)."""
+    """~4 min on 2 cores at e4ef46a, mostly compilation (237 s in one process). Before jaxwalk/_xla.py
+    switched XLA:CPU's fusion emitters off, six runs in a row died by SIGSEGV (a stack overflow in XLA's
+    JIT linker, found with gdb); with the flag it passed (1021 s, before the solver's program shrank)."""
     p = default_params(-1.0)
     cfg = WalkerConfig(knee="fourbar")
     g = periodic.solve(p, cfg)
