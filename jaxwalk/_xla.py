@@ -33,9 +33,11 @@ materialising sums) to YNNPACK, one library call each, outside the surrounding f
 a vmapped batch of 64 pin walkers spent 8.8 % in YNNPACK's multiply and 3.2 % in its sum kernels. Without
 them, the same batch (2 s, the default walker at slopes -1.2 to -0.8 deg) ran in 1.18 / 1.33 s against
 1.53 / 1.80 s (pin, two rounds alternating, fresh processes) and 2.04 / 2.64 s against 2.18 / 3.09 s
-(four-bar); single walks are unchanged (0.35-0.37 s pin), the same steps, end states equal (pin) or
-3e-14 apart (four-bar). (Another project reported YNNPACK fusions miscompiling large float64 batches
-in jaxlib 0.11 and turned them off the same way.)
+(four-bar); 256 pin walkers over 1 s in 2.50-3.27 s against 4.34-5.68 s (three rounds); the four-bar's
+batch of 40 (the Fig. 8 batch) over 1 s in 0.652 s against 0.656-0.684 s. Single walks are unchanged
+(0.35-0.37 s pin), the same steps, end states equal (pin) or 3e-14 apart (four-bar). (Another project
+reported YNNPACK fusions miscompiling large float64 batches in jaxlib 0.11 and turned them off the same
+way.)
 
 Each is left alone when the user set it (``XLA_FLAGS`` names the flag, ``PJRT_NPROC`` is set), and
 all when ``JAXWALK_KEEP_XLA_FLAGS`` is set.
