@@ -30,9 +30,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxwalk import contact, dynamics, feet
-from jaxwalk._trig import sincos
-from jaxwalk.fourbar import knee_map
-from jaxwalk.kinematics import gravity_vector, lowest_points
+from jaxwalk.fourbar import knee_map, rot, unit
+from jaxwalk.kinematics import gravity_vector, lowest_points, normal
 from jaxwalk.params import WalkerConfig, WalkerParams
 
 # rows of a leg's coordinates r(x) (relative to the hip): femur com (x, y), theta_f, tibia com (x, y),
@@ -49,13 +48,10 @@ def _leg_coords(x, foot_v, p: WalkerParams, knee: str):
     """
     theta_f, phi = x[0], x[1]
     theta_t, dk = knee_map(theta_f, phi, p, knee)
-    s, c = sincos(jnp.stack([theta_f, theta_t]))  # one call for both angles (fewer to trace under AD)
-    u_f, u_t = jnp.stack([s[0], -c[0]]), jnp.stack([s[1], -c[1]])  # unit(theta_f), unit(theta_t)
-    knee_t = p.L_f * u_f + dk
-    femur = (p.L_f - p.l_f) * u_f
-    tibia = knee_t + p.l_ty * u_t + p.l_tx * jnp.stack([c[1], s[1]])  # normal(theta_t)
-    foot_w = jnp.stack([c[1] * foot_v[0] - s[1] * foot_v[1], s[1] * foot_v[0] + c[1] * foot_v[1]])
-    foot = knee_t + p.L_t * u_t + foot_w  # rot(theta_t, foot_v)
+    knee_t = p.L_f * unit(theta_f) + dk
+    femur = (p.L_f - p.l_f) * unit(theta_f)
+    tibia = knee_t + p.l_ty * unit(theta_t) + p.l_tx * normal(theta_t)
+    foot = knee_t + p.L_t * unit(theta_t) + rot(theta_t, foot_v)
     return jnp.concatenate([femur, theta_f[None], tibia, theta_t[None], foot])
 
 
