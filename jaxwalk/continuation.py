@@ -4,8 +4,8 @@ Two complementary views, both from -1 deg towards 0:
 
 - **the paper's protocol** (:func:`walk_slopes`): walk ``n_steps`` steps on each slope and count the
   steps walked (``n_steps`` walked = stable). Every slope starts from the periodic gait of the previous
-  (steeper) slope, and all slopes run in one compiled call (``lax.map`` over the slope leaf and the
-  start state; ``batched="vmap"`` runs them in lockstep instead, 1.4x slower on one core).
+  (steeper) slope, and all slopes run in one compiled call (``jax.vmap`` over the slope leaf and the
+  start state, split over the host devices; ``batched="map"`` runs them one after the other instead).
 - **beyond the paper** (:func:`follow_gait`): the periodic gait itself, followed by natural-parameter
   continuation (Newton on the step map from the previous slope's fixed point), with its Floquet
   multipliers, so the loss of stability is located where the largest multiplier leaves the unit
@@ -136,16 +136,16 @@ def _pace(start: float, done_at: list, n: int) -> str:
 
 
 @functools.cache
-def _walker(config: WalkerConfig, n_out: int, batched: str = "map", devices: tuple = ()):
+def _walker(config: WalkerConfig, n_out: int, batched: str = "vmap", devices: tuple = ()):
     """One compiled program of adaptive walks over (slope, q0, qd0), per (config, n_out, batched, devices).
 
-    ``batched="map"`` (the default) runs the members one after the other inside the program
-    (``lax.map``): each keeps its own step sizes and takes only the branches it needs. ``"vmap"``
-    runs them in lockstep, each of the batch's loops (one per window of samples) running until its
-    slowest member is done, with every Newton iteration and ``lax.cond`` fallback computed for all:
-    measured on 16 slopes (-1 to -0.5 deg) of 20 steps from ``initial_state`` (the pin walker, one
-    core, nothing else running, one loop over the horizon at 88392a3), the map ran in 8.4 s and vmap in
-    11.9 s (compile 6.4 s and 9.5 s).
+    ``batched="vmap"`` (the default) runs the members in lockstep: each keeps its own step sizes, and
+    each of the batch's loops (one per window of samples) runs until its slowest member is done.
+    ``"map"`` runs them one after the other inside the program (``lax.map``): each takes only the
+    steps it needs, at a single walk's cost per step. The paper's protocol (40 slopes from the
+    continuation's periodic gaits, 100 steps, split over 2 cores; two alternating rounds in one process
+    at 3162255): pin 37.0 / 43.1 s with vmap against 59.7 / 63.8 s with the map, four-bar 59.5 / 60.5 s
+    against 72.5 / 80.7 s; the same steps walked; compile 13.6 / 26.4 s against 12.3 / 23.1 s.
     Several ``devices``: ``shard_map`` over a 1-D mesh, each device running its contiguous block of
     members (the member count must be a multiple of the device count: :func:`walk_slopes` pads).
     """
@@ -215,7 +215,7 @@ def section_states_to_q(xs, p: WalkerParams, config: WalkerConfig, slopes_deg):
 
 
 def walk_program(
-    p: WalkerParams, config: WalkerConfig, slopes_deg, q0, qd0, n_steps: int, batched="map", devices=None
+    p: WalkerParams, config: WalkerConfig, slopes_deg, q0, qd0, n_steps: int, batched="vmap", devices=None
 ):
     """The compiled walks of :func:`walk_batch` and their arguments: ``(f, args, first)`` such that
     ``f(*args)`` is the padded, dealt batch and ``first[i]`` is member ``i``'s index in it."""
@@ -230,7 +230,7 @@ def walk_program(
 
 
 def walk_batch(
-    p: WalkerParams, config: WalkerConfig, slopes_deg, q0, qd0, n_steps: int, batched="map", devices=None
+    p: WalkerParams, config: WalkerConfig, slopes_deg, q0, qd0, n_steps: int, batched="vmap", devices=None
 ):
     """The batched walks of :func:`walk_slopes` (arguments as there): a host-side (numpy) batched
     :class:`~jaxwalk.simulate.Trajectory`, member ``i`` at index ``i`` whatever the device split."""
@@ -245,7 +245,7 @@ def walk_slopes(
     q0,
     qd0,
     n_steps: int = 100,
-    batched: str = "map",
+    batched: str = "vmap",
     devices=None,
 ) -> list[dict]:
     """The paper's protocol: steps walked (out of ``n_steps``) on each slope, in one compiled call.
@@ -256,11 +256,12 @@ def walk_slopes(
         q0, qd0: (n, 6) start states (e.g. from :func:`section_states_to_q` of each slope's
             predecessor's periodic gait).
         n_steps: steps to walk; horizon ``n_steps * SECONDS_PER_STEP``.
-        batched: ``"map"`` (members one after the other in one program) or ``"vmap"`` (lockstep):
-            see :func:`_walker`.
+        batched: ``"vmap"`` (lockstep, the default) or ``"map"`` (members one after the other in one
+            program): see :func:`_walker`.
         devices: devices to split the members over (default ``jax.local_devices()``: every core when
             the CPU is split into host devices, as the commands do; one device otherwise). Each
-            member's result does not depend on the split.
+            member walks the same steps whatever the split; its states differ only by rounding
+            (batched kernels round differently from a single walk's in the last bits).
     Returns:
         one dict per slope: ``slope_deg``, ``steps`` (walked, capped at ``n_steps``), ``stable``
         (``steps >= n_steps`` and no fall), ``status`` (text: "ok" or why it fell and when).

@@ -98,9 +98,11 @@ def _protocol_inputs():
 
 
 def test_walk_slopes_members_equal_single_walks_on_one_device_and_split_over_two(tmp_path):
-    """The map over slopes runs each member as its own walk: its states equal a single call's, on one
-    device and split over two forced host devices (a subprocess: XLA_FLAGS must be set before jax
-    starts), where the members are dealt out and padded."""
+    """The batch over slopes (vmap, the default) runs each member as its own walk with its own step
+    sizes: its states equal a single call's (measured bit for bit; 1e-12 allows batched kernels'
+    last-bit rounding before it grows at impacts), on one device and split over two forced host devices
+    (a subprocess: XLA_FLAGS must be set before jax starts), where the members are dealt out and
+    padded."""
     import jax.numpy as jnp
     import numpy as np
 
