@@ -8,9 +8,9 @@ matrix R and nodes c,
 The method is stiffly accurate, so the step ends at the last stage: (q1, v1) = (Q_2, V_2).
 
 Newton: a fixed budget of simplified-Newton iterations with the Jacobian of ``a`` at the step's start
-(``jax.jacfwd``), the Newton matrix ``I - h^2 (R R) (x) K_q - h R (x) K_v`` LU-factored once and
-optionally reused over several steps. The size of the last Newton update is returned as the
-convergence measure (no extra residual evaluation), and callers flag it.
+(``jax.jacfwd``), the Newton matrix ``I - h^2 (R R) (x) K_q - h R (x) K_v`` LU-factored or inverted
+once (:func:`newton_lu`) and optionally reused over several steps. The size of the last Newton update
+is returned as the convergence measure (no extra residual evaluation), and callers flag it.
 
 Gradients: the stage solve is wrapped in ``jax.lax.custom_root``, so derivatives with respect to
 anything the vector field closes over (parameters, the state) come from the implicit function theorem
@@ -25,6 +25,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import lu_factor, lu_solve
+
+from jaxwalk import _linalg
 
 RADAU_R = np.array([[5.0 / 12.0, -1.0 / 12.0], [3.0 / 4.0, 1.0 / 4.0]])
 RADAU_C = np.array([1.0 / 3.0, 1.0])
@@ -46,17 +48,28 @@ def exact_jacobian(acc_fn):
     return jac_fn
 
 
-def newton_lu(jac_fn, q, v, h):
-    """LU factors of the simplified Newton matrix at (q, v) for step h (shape (2n, 2n)).
+def newton_lu(jac_fn, q, v, h, inverse: bool = False):
+    """The simplified Newton matrix at (q, v) for step h (shape (2n, 2n)), factored for :func:`radau_step`.
 
     Args:
         jac_fn: ``(q, v) -> (K_q, K_v)``, the (possibly approximate) Jacobians of the acceleration.
             An approximation only slows Newton's convergence, never changes the converged step.
+        inverse: static; False: LAPACK's LU factors (``jax.scipy.linalg.lu_factor``); True: the
+            inverse (:func:`jaxwalk._linalg.inverse`: LAPACK for one walker, Gauss-Jordan in array
+            operations under ``vmap``, where LAPACK makes one OpenBLAS call per member), so that a
+            Newton iteration is one fused matrix-vector product. The adaptive walks use it (with the
+            error filter's solve the same way): alternating rounds in one process against LU
+            factors and LAPACK solves (the parent of the commit that made the change), vmapped
+            64 pin walkers over 2 s 0.79x the time (median ratio; 20-256 walkers 0.77-0.91x in
+            earlier rounds), 40 four-bar walkers 0.86x, single walks 1.03x / 0.92x (noise); the
+            batched walk's compile ~3 s longer, the single one's unchanged; states 1e-13 apart
+            batched, 3e-14 single. The fixed-step and step-map paths (periodic gaits, gradients)
+            keep the LU factors.
     """
     kq, kv = jac_fn(q, v)
     n = q.shape[0]
     mat = jnp.eye(2 * n) - h**2 * jnp.kron(RADAU_RR, kq) - h * jnp.kron(RADAU_R, kv)
-    return lu_factor(mat)
+    return _linalg.inverse(mat) if inverse else lu_factor(mat)
 
 
 def stage_states(q0, v0, h, a):
@@ -82,7 +95,7 @@ def radau_step(acc_fn, q0, v0, h, a_guess, lu, iters: int):
         q0, v0: state at the step's start, shape (n,).
         h: step size [s].
         a_guess: initial guess for the stage accelerations, shape (2, n).
-        lu: :func:`newton_lu` factors (for this h), or a ``jac_fn`` (see :func:`newton_lu`) to
+        lu: :func:`newton_lu`'s factors or inverse (for this h), or a ``jac_fn`` (see :func:`newton_lu`) to
             rebuild and factor the Newton matrix at every iterate (at the last stage's state): more
             robust through contact switching, at the cost of one Jacobian per iteration.
         iters: Newton iterations (static).
@@ -106,7 +119,9 @@ def radau_step(acc_fn, q0, v0, h, a_guess, lu, iters: int):
                 fac = newton_lu(lu, qs[-1], vs[-1], h)
             else:
                 fac = lu
-            return lu_solve(fac, r).reshape(2, n)
+            if isinstance(fac, tuple):  # LU factors and pivots
+                return lu_solve(fac, r).reshape(2, n)
+            return jnp.sum(fac * r[None, :], axis=1).reshape(2, n)  # the inverse (a fused product)
 
         def rel(da, a):
             return jnp.max(jnp.abs(da)) / (1.0 + jnp.max(jnp.abs(a)))

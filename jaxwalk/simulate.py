@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxwalk import contact
+from jaxwalk import _linalg, contact
 from jaxwalk.fourbar import with_knee_series
 from jaxwalk.integrator import RADAU_B, newton_lu, radau_step
 from jaxwalk.kinematics import lowest_points
@@ -139,14 +139,15 @@ def _status_of(q, qd, err, p: WalkerParams, config: WalkerConfig):
     return (s | jnp.where(out, KNEE_OUT_OF_RANGE, 0)).astype(jnp.int32)
 
 
-def _predicted_newton(p: WalkerParams, config: WalkerConfig, st: State, h):
+def _predicted_newton(p: WalkerParams, config: WalkerConfig, st: State, h, inverse: bool = False):
     """Newton matrix at the predicted end of the step (explicit Taylor predictor), not its start:
     when a foot strikes or the kneecap engages during the step, the start has no contact stiffness and
-    a start-point Jacobian makes the fixed Newton budget diverge. Returns (LU factors, (K_q, K_v))."""
+    a start-point Jacobian makes the fixed Newton budget diverge. Returns (LU factors, or the inverse
+    with ``inverse``: see :func:`~jaxwalk.integrator.newton_lu`; (K_q, K_v))."""
     a = st.a[-1]
     q, v = st.q + h * st.qd + 0.5 * h**2 * a, st.qd + h * a
     kq, kv = jax.lax.stop_gradient(stiff_jacobian(q, v, p, config))
-    lu = jax.lax.stop_gradient(newton_lu(lambda *_: (kq, kv), q, v, h))
+    lu = jax.lax.stop_gradient(newton_lu(lambda *_: (kq, kv), q, v, h, inverse))
     return lu, (kq, kv)
 
 
@@ -327,12 +328,14 @@ def _filtered_error(e_q, e_v, h, kq, kv):
     Newton matrix. The raw estimate of a stiff, decaying mode (the contact and kneecap springs and
     dampers, the regularised friction) grows like h |lambda| although the L-stable step damps that mode;
     the filter divides it by ``1 - h GAMMA0 lambda``, so the step size follows the smooth motion. Non-stiff
-    components keep their O(h^3) estimate. Written as one 6 x 6 solve:
+    components keep their O(h^3) estimate. Written as one 6 x 6 solve (:func:`jaxwalk._linalg.solve`:
+    LAPACK for one walker, Gauss-Jordan under ``vmap``; not differentiated, as the estimate only picks
+    step sizes on a grid, whose derivative is zero):
     ``(I - (h g)^2 K_q - h g K_v) f_v = e_v + h g K_q e_q``, ``f_q = e_q + h g f_v``.
     """
     hg = h * GAMMA0
     mat = jnp.eye(e_q.shape[0]) - hg**2 * kq - hg * kv
-    f_v = jnp.linalg.solve(mat, e_v + hg * (kq @ e_q))
+    f_v = _linalg.solve(mat, e_v + hg * (kq @ e_q))
     return e_q + hg * f_v, f_v
 
 
@@ -365,7 +368,7 @@ def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, h
     """
     h_acc, e_acc = hist
     hh = jnp.clip(jnp.minimum(hp, t_stop - s.t), 0.0, p.dt_max)
-    lu, (kq, kv) = _predicted_newton(p, config, s, hh)
+    lu, (kq, kv) = _predicted_newton(p, config, s, hh, inverse=True)
     q1, v1, a1, diss, nerr, fm, a, vs = _advance(p, config, s, hh, lu, config.newton_iters)
     e_v = hh * GAMMA0 * (s.a[-1] - 1.5 * a[0] + 0.5 * a[1])
     e_q = hh * GAMMA0 * (s.qd - 1.5 * vs[0] + 0.5 * vs[1])

@@ -61,3 +61,59 @@ def test_gradient_through_implicit_solve_matches_finite_differences():
     assert abs(float(g) - float(fd)) <= GRAD_RTOL * abs(float(fd))
     # and both approximate the exact derivative d cos(omega t)/d omega = -t sin(omega t)
     assert abs(float(g) - (-2.0 * np.sin(2.6))) < 1e-2
+
+
+SOLVE_RTOL = 1e-12  # Gauss-Jordan with partial pivoting vs LAPACK on well-conditioned 6 x 6 / 12 x 12
+
+
+def test_gauss_jordan_solve_matches_lapack_pivots_and_batches():
+    """jaxwalk._linalg.gauss_jordan_solve against numpy's LAPACK solve: random well-conditioned matrices,
+    a zero on the diagonal (needs a row swap), several right-hand sides; a singular matrix gives
+    non-finite entries (callers flag them), not a silent finite answer. The dispatchers take LAPACK
+    for one system and Gauss-Jordan under vmap (no LAPACK call in the program), also when only one
+    argument is batched."""
+    from jaxwalk import _linalg
+
+    gj = _linalg.gauss_jordan_solve
+    rng = np.random.default_rng(3)
+    for n in (1, 6, 12):
+        a = rng.normal(size=(n, n)) + n * np.eye(n) * rng.choice([-1, 1], size=n)
+        b = rng.normal(size=n)
+        np.testing.assert_allclose(gj(a, b), np.linalg.solve(a, b), rtol=SOLVE_RTOL, atol=1e-14)
+        np.testing.assert_allclose(gj(a, np.eye(n)), np.linalg.inv(a), rtol=SOLVE_RTOL, atol=1e-14)
+    swap = np.array([[0.0, 2.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 3.0]])
+    np.testing.assert_allclose(gj(swap, np.array([2.0, 1.0, 3.0])), [1.0, 1.0, 1.0], rtol=1e-15)
+    a6, bb = rng.normal(size=(6, 6)) + 6 * np.eye(6), rng.normal(size=(6, 3))
+    np.testing.assert_allclose(gj(a6, bb), np.linalg.solve(a6, bb), rtol=SOLVE_RTOL, atol=1e-14)
+    assert not np.all(np.isfinite(gj(np.ones((3, 3)), np.ones(3))))
+    with pytest.raises(ValueError, match="solve: need a"):
+        _linalg.solve(np.ones((3, 2)), np.ones(3))
+
+    A, B = rng.normal(size=(5, 12, 12)) + 12 * np.eye(12), rng.normal(size=(5, 12))
+
+    def lapack_calls(f, *args):
+        return jax.jit(f).lower(*args).as_text().count("lapack")
+
+    assert lapack_calls(_linalg.solve, A[0], B[0]) > 0 and lapack_calls(_linalg.inverse, A[0]) > 0
+    assert lapack_calls(jax.vmap(_linalg.solve), A, B) == 0
+    assert lapack_calls(jax.vmap(_linalg.solve, in_axes=(None, 0)), A[0], B) == 0
+    assert lapack_calls(jax.vmap(_linalg.inverse), A) == 0
+    np.testing.assert_allclose(
+        jax.vmap(_linalg.solve)(A, B), np.linalg.solve(A, B[..., None])[..., 0], rtol=SOLVE_RTOL, atol=1e-14
+    )
+    np.testing.assert_allclose(jax.vmap(_linalg.inverse)(A), np.linalg.inv(A), rtol=SOLVE_RTOL, atol=1e-14)
+    np.testing.assert_allclose(_linalg.inverse(A[0]), np.linalg.inv(A[0]), rtol=SOLVE_RTOL, atol=1e-14)
+
+
+def test_radau_step_with_the_inverted_newton_matrix_equals_the_lu_one():
+    """The Newton matrix inverted (the adaptive path's choice) or LU-factored converges to the same
+    Radau step: a stiff damped oscillator with a cubic spring, to rounding."""
+    acc = lambda q, v: -1e4 * q - 50.0 * q**3 - 30.0 * v  # noqa: E731
+    jac = exact_jacobian(acc)
+    q, v, h = jnp.array([0.3, -0.1]), jnp.array([1.0, 2.0]), 0.01
+    a = jnp.stack([acc(q, v)] * 2)
+    by_lu = radau_step(acc, q, v, h, a, newton_lu(jac, q, v, h), 20)
+    by_inv = radau_step(acc, q, v, h, a, newton_lu(jac, q, v, h, inverse=True), 20)
+    assert float(by_lu[-1]) < 1e-10 and float(by_inv[-1]) < 1e-10
+    for x, y in zip(by_lu[:2], by_inv[:2], strict=True):
+        np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-15)

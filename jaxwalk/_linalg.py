@@ -1,0 +1,95 @@
+"""Small dense linear solves for the adaptive step: LAPACK for one walker, Gauss-Jordan for a batch.
+
+On XLA:CPU, LAPACK (``jnp.linalg.solve``, ``jnp.linalg.inv``) is a custom call into OpenBLAS per
+matrix, so under ``vmap`` a batch of B walkers makes B calls, one matrix after the other (OpenBLAS was
+16 % of a vmapped batch of 20 pin walkers' time under ``perf`` at 3162255). Written as array operations
+(:func:`gauss_jordan_solve`: unrolled, a few fused operations per column), the elimination is
+elementwise across the batch, and XLA fuses and vectorises it; for a single walker it only adds
+operations to compile (~1 s per walk program) for no measured gain. :func:`solve` and :func:`inverse`
+therefore take LAPACK unbatched and Gauss-Jordan under ``vmap`` (``jax.custom_batching.custom_vmap``).
+They are for matrices whose derivatives are not wanted (the Newton matrix, the error filter): their
+inputs are ``stop_gradient``-ed (``custom_vmap`` has no derivative rules of its own).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.custom_batching import custom_vmap
+
+
+def gauss_jordan_solve(a, b):
+    """``x`` with ``a x = b``: Gauss-Jordan elimination with partial pivoting, in array operations.
+
+    Args:
+        a: (n, n) matrix (n static; meant for n <= ~16).
+        b: (n,) or (n, k) right-hand side(s).
+    Returns:
+        ``x``, shaped as ``b``. A singular ``a`` gives non-finite entries (as LAPACK's solve does), which
+        callers treat as a failed solve.
+    """
+    _check(a, b)
+    n = a.shape[-1]
+    vec = b.ndim == 1
+    m = jnp.concatenate([a, b[:, None] if vec else b], axis=1).astype(jnp.result_type(a, b))
+    rows = np.arange(n)
+    for k in range(n):
+        # m holds a's columns k.. (the earlier ones are unit columns by now, not kept) and b's
+        e_k = (rows == k).astype(m.dtype)
+        # pivot: the largest |entry| of column k at or below the diagonal (rows above hold pivots)
+        col = jnp.where(rows >= k, jnp.abs(m[:, 0]), -1.0)
+        e_p = (rows == jnp.argmax(col)).astype(m.dtype)
+        r_p = jnp.sum(e_p[:, None] * m, axis=0)
+        # swap rows k and p (nothing when p = k), then eliminate column k from every other row
+        m = m + (e_k - e_p)[:, None] * (r_p - m[k])[None, :]
+        r = r_p[1:] / r_p[0]
+        m = m[:, 1:] - (m[:, 0] - e_k)[:, None] * r[None, :]
+    return m[:, 0] if vec else m
+
+
+@custom_vmap
+def _solve(a, b):
+    return jnp.linalg.solve(a, b)
+
+
+@_solve.def_vmap
+def _solve_vmap(axis_size, in_batched, a, b):
+    if not any(in_batched):
+        return _solve(a, b), False
+    a_bat, b_bat = in_batched
+    a = a if a_bat else jnp.broadcast_to(a, (axis_size, *a.shape))
+    b = b if b_bat else jnp.broadcast_to(b, (axis_size, *b.shape))
+    return jax.vmap(gauss_jordan_solve)(a, b), True
+
+
+@custom_vmap
+def _inverse(a):
+    return jnp.linalg.inv(a)
+
+
+@_inverse.def_vmap
+def _inverse_vmap(axis_size, in_batched, a):
+    if not in_batched[0]:
+        return _inverse(a), False
+    return jax.vmap(lambda m: gauss_jordan_solve(m, jnp.eye(m.shape[-1], dtype=m.dtype)))(a), True
+
+
+def solve(a, b):
+    """``x`` with ``a x = b`` (a (n, n), b (n,) or (n, k)), not differentiated: LAPACK for one system,
+    :func:`gauss_jordan_solve` under ``vmap``."""
+    _check(a, b)
+    return _solve(jax.lax.stop_gradient(a), jax.lax.stop_gradient(b))
+
+
+def inverse(a):
+    """``a^-1`` of an (n, n) matrix, not differentiated (for many solves with one matrix: a product
+    each): LAPACK for one matrix, :func:`gauss_jordan_solve` of the identity under ``vmap``."""
+    _check(a, a[:, 0])
+    return _inverse(jax.lax.stop_gradient(a))
+
+
+def _check(a, b):
+    n = a.shape[-1]
+    if a.shape != (n, n) or b.shape[:1] != (n,) or b.ndim > 2:
+        raise ValueError(f"solve: need a (n, n) and b (n,) or (n, k), got {a.shape} and {b.shape}")
