@@ -79,7 +79,10 @@ def ground_force(y, v, p: WalkerParams):
         (force (2,) = (F_t, F_n), conservative normal part -d(ground_energy)/dy [N]).
     """
     s = ground_penetration(y, p)
-    spring = p.k_ground * s**1.5
+    # s^1.5 as s sqrt(s) (s >= _TINY > 0): XLA:CPU vectorises sqrt across a batch but calls libm's pow
+    # per element (pow was 7 % of a vmapped batch of 20 pin walkers under perf); alternating rounds
+    # at e2ab8e1: 64 pin walkers over 2 s 0.87x the time, 40 four-bar 0.96x, single walks 0.93-0.97x
+    spring = p.k_ground * (s * jnp.sqrt(s))
     f_n = spring * _softpos(1.0 - p.c_ground * v[1], HC_SMOOTH)
     elastic = spring * jax.nn.sigmoid(-y / p.pen_width)  # = -d ground_energy / dy
     f_t = -p.mu * f_n * jnp.tanh(v[0] / p.v_slip)
