@@ -33,6 +33,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_batching import custom_vmap
 
 from jaxwalk._trig import sincos
 from jaxwalk.params import WalkerParams
@@ -279,15 +280,35 @@ def knee_series_table(levels):
 def _table_values(phi, table):
     """The levels at ``phi`` from :func:`knee_series_table`'s pieces, (..., 3 SERIES_LEVELS).
 
-    As :func:`_series_basis`, only evaluated at stop_gradient'ed angles by the simulations
-    (:func:`_knee_curve_jet`, whose phi-derivatives come from the levels): the local ``arccos`` has a
-    singular derivative at each piece's ends, which is therefore never taken.
+    Not differentiated in ``phi`` (``phi`` is ``stop_gradient``-ed; the simulations' phi-derivatives
+    come from the levels, :func:`_knee_curve_jet`): the local ``arccos`` has a singular derivative at
+    each piece's ends. Derivatives in the table (the links b1..b4) pass through the product.
     """
-    x = (_series_argument(phi) + 1.0) * (0.5 * KNEE_PIECES)
+    x = (_series_argument(jax.lax.stop_gradient(phi)) + 1.0) * (0.5 * KNEE_PIECES)
     j = jnp.clip(jnp.floor(x), 0, KNEE_PIECES - 1).astype(jnp.int32)
     u = jnp.clip(2.0 * (x - j) - 1.0, -1.0, 1.0)
-    basis = jnp.cos(jnp.arccos(u)[..., None] * _PIECE_K)  # (..., PIECE_TERMS)
-    return jnp.einsum("...d,...dc->...c", basis, table[j])
+    return jnp.einsum("...d,...dc->...c", _local_basis(u), table[j])
+
+
+@custom_vmap
+def _local_basis(u):
+    """T_0..T_{PIECE_TERMS-1}(u) of the local argument u in [-1, 1], (..., PIECE_TERMS): one walker
+    ``cos(k arccos u)`` (one fused kernel), under ``vmap`` the three-term recurrence
+    ``T_{k+1} = 2 u T_k - T_{k-1}`` (multiply-adds that vectorise across the batch, where XLA:CPU calls
+    libm's cos per element: ``cos`` was 17 % of a vmapped batch of 20 four-bar walkers under ``perf``;
+    for one walker XLA emits the recurrence as a kernel per term, measured slower). Not differentiated
+    (``custom_vmap``; the simulations' phi-derivatives come from the derivative levels)."""
+    return jnp.cos(jnp.arccos(u)[..., None] * _PIECE_K)
+
+
+@_local_basis.def_vmap
+def _local_basis_vmap(axis_size, in_batched, u):
+    if not in_batched[0]:
+        return _local_basis(u), False
+    t = [jnp.ones_like(u), u]
+    for _ in range(2, PIECE_TERMS):
+        t.append(2.0 * u * t[-1] - t[-2])
+    return jnp.stack(t, axis=-1), True
 
 
 def knee_curve_levels(phi, levels):

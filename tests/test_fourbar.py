@@ -315,6 +315,13 @@ def test_knee_series_pieces_equal_the_series_and_stay_differentiable_in_the_link
     for level, tol in enumerate(PIECES_TOL):
         err = float(jnp.max(jnp.abs(got[:, level] - want[:, level])))
         assert err <= tol, (level, err)
+    # under vmap the pieces' local basis is the Chebyshev recurrence instead of cos(k arccos u)
+    vmapped = jax.jit(jax.vmap(fourbar.knee_curve_levels, in_axes=(0, None)))
+    assert "cosine" not in vmapped.lower(phi, table).as_text()
+    batched = vmapped(phi, table)
+    for level, tol in enumerate(PIECES_TOL):
+        err = float(jnp.max(jnp.abs(batched[:, level] - want[:, level])))
+        assert err <= tol, ("vmap", level, err)
 
     # d/db1 of the knee map through the pieces equals that through the series
     def tibia(b1, pieces):
