@@ -292,12 +292,13 @@ def _table_values(phi, table):
 
 @custom_vmap
 def _local_basis(u):
-    """T_0..T_{PIECE_TERMS-1}(u) of the local argument u in [-1, 1], (..., PIECE_TERMS): one walker
-    ``cos(k arccos u)`` (one fused kernel), under ``vmap`` the three-term recurrence
-    ``T_{k+1} = 2 u T_k - T_{k-1}`` (multiply-adds that vectorise across the batch, where XLA:CPU calls
-    libm's cos per element: ``cos`` was 17 % of a vmapped batch of 20 four-bar walkers under ``perf``;
-    for one walker XLA emits the recurrence as a kernel per term, measured slower). Not differentiated
-    (``custom_vmap``; the simulations' phi-derivatives come from the derivative levels)."""
+    """T_0..T_{PIECE_TERMS-1}(u) of the local argument u in [-1, 1], (..., PIECE_TERMS): unbatched
+    ``cos(k arccos u)`` (one fused kernel); under ``vmap`` (a batch of walkers, and the Radau step's two
+    stages) the three-term recurrence ``T_{k+1} = 2 u T_k - T_{k-1}``: multiply-adds that vectorise
+    across the batch, where XLA:CPU calls libm's cos per element (``cos`` was 17 % of a vmapped batch
+    of 20 four-bar walkers under ``perf``). Alternating rounds: 40 vmapped four-bar walkers 0.87x the
+    time, single walks 1.03x (noise). Not differentiated (``custom_vmap``; the simulations'
+    phi-derivatives come from the derivative levels)."""
     return jnp.cos(jnp.arccos(u)[..., None] * _PIECE_K)
 
 
