@@ -290,15 +290,23 @@ def _table_values(phi, table):
     return jnp.einsum("...d,...dc->...c", _local_basis(u), table[j])
 
 
+#: the smallest ``vmap`` that takes the recurrence: the Radau step evaluates its two stages as a ``vmap``
+#: of 2, and a single walker's programs are left as they were (a polynomial sine and cosine chosen the
+#: same way in every stage evaluation made the four-bar periodic-gait solver trace and compile in
+#: 88 s against 66-76 s: dropped)
+_MIN_BATCH = 3
+
+
 @custom_vmap
 def _local_basis(u):
     """T_0..T_{PIECE_TERMS-1}(u) of the local argument u in [-1, 1], (..., PIECE_TERMS): unbatched
-    ``cos(k arccos u)`` (one fused kernel); under ``vmap`` (a batch of walkers, and the Radau step's two
-    stages) the three-term recurrence ``T_{k+1} = 2 u T_k - T_{k-1}``: multiply-adds that vectorise
-    across the batch, where XLA:CPU calls libm's cos per element (``cos`` was 17 % of a vmapped batch
-    of 20 four-bar walkers under ``perf``). Alternating rounds: 40 vmapped four-bar walkers 0.87x the
-    time, single walks 1.03x (noise). Not differentiated (``custom_vmap``; the simulations'
-    phi-derivatives come from the derivative levels)."""
+    ``cos(k arccos u)`` (one fused kernel); under ``vmap`` of a batch of walkers (at least
+    ``_MIN_BATCH``, not the Radau step's two stages) the three-term recurrence
+    ``T_{k+1} = 2 u T_k - T_{k-1}``: multiply-adds that vectorise across the batch, where XLA:CPU calls
+    libm's cos per element (``cos`` was 17 % of a vmapped batch of 20 four-bar walkers under ``perf``).
+    Alternating rounds: 40 vmapped four-bar walkers 0.93x the time (0.87x with the stages' vmap taking
+    it too, which slowed the single walker's compiles). Not differentiated
+    (``custom_vmap``; the simulations' phi-derivatives come from the derivative levels)."""
     return jnp.cos(jnp.arccos(u)[..., None] * _PIECE_K)
 
 
@@ -306,6 +314,10 @@ def _local_basis(u):
 def _local_basis_vmap(axis_size, in_batched, u):
     if not in_batched[0]:
         return _local_basis(u), False
+    if axis_size < _MIN_BATCH:
+        # the Radau step's two stages: as unbatched (elementwise in u), and a batch of walkers around
+        # them still reaches this rule with its own axis
+        return _local_basis(u), True
     t = [jnp.ones_like(u), u]
     for _ in range(2, PIECE_TERMS):
         t.append(2.0 * u * t[-1] - t[-2])

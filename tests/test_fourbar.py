@@ -318,6 +318,11 @@ def test_knee_series_pieces_equal_the_series_and_stay_differentiable_in_the_link
     # under vmap the pieces' local basis is the Chebyshev recurrence instead of cos(k arccos u)
     vmapped = jax.jit(jax.vmap(fourbar.knee_curve_levels, in_axes=(0, None)))
     assert "cosine" not in vmapped.lower(phi, table).as_text()
+    # the Radau step's two stages (a vmap of 2) keep the cosines, a batch of walkers around them not
+    stages = jax.vmap(fourbar.knee_curve_levels, in_axes=(0, None))
+    assert "cosine" in jax.jit(stages).lower(phi[:2], table).as_text()
+    walkers = jax.jit(jax.vmap(stages, in_axes=(0, None)))
+    assert "cosine" not in walkers.lower(phi[:10].reshape(5, 2), table).as_text()
     batched = vmapped(phi, table)
     for level, tol in enumerate(PIECES_TOL):
         err = float(jnp.max(jnp.abs(batched[:, level] - want[:, level])))
