@@ -85,7 +85,8 @@ def solve(a, b):
 def inverse(a):
     """``a^-1`` of an (n, n) matrix, not differentiated (for many solves with one matrix: a product
     each): LAPACK for one matrix, :func:`gauss_jordan_solve` of the identity under ``vmap``."""
-    _check(a, a[:, 0])
+    if a.ndim != 2 or a.shape[0] != a.shape[1]:
+        raise ValueError(f"inverse: need an (n, n) matrix, got shape {a.shape}")
     return _inverse(jax.lax.stop_gradient(a))
 
 

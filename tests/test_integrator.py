@@ -88,6 +88,8 @@ def test_gauss_jordan_solve_matches_lapack_pivots_and_batches():
     assert not np.all(np.isfinite(gj(np.ones((3, 3)), np.ones(3))))
     with pytest.raises(ValueError, match="solve: need a"):
         _linalg.solve(np.ones((3, 2)), np.ones(3))
+    with pytest.raises(ValueError, match="inverse: need an"):
+        _linalg.inverse(np.ones(3))
 
     A, B = rng.normal(size=(5, 12, 12)) + 12 * np.eye(12), rng.normal(size=(5, 12))
 
