@@ -291,9 +291,8 @@ def _table_values(phi, table):
 
 
 #: the smallest ``vmap`` that takes the recurrence: the Radau step evaluates its two stages as a ``vmap``
-#: of 2, and a single walker's programs are left as they were (a polynomial sine and cosine chosen the
-#: same way in every stage evaluation made the four-bar periodic-gait solver trace and compile in
-#: 88 s against 66-76 s: dropped)
+#: of 2, which keeps the cosines, so a single walker's programs (the periodic-gait solver's among them,
+#: whose compile time is a target) are the ones measured before the recurrence
 _MIN_BATCH = 3
 
 
@@ -305,7 +304,7 @@ def _local_basis(u):
     ``T_{k+1} = 2 u T_k - T_{k-1}``: multiply-adds that vectorise across the batch, where XLA:CPU calls
     libm's cos per element (``cos`` was 17 % of a vmapped batch of 20 four-bar walkers under ``perf``).
     Alternating rounds: 40 vmapped four-bar walkers 0.93x the time (0.87x with the stages' vmap taking
-    it too, which slowed the single walker's compiles). Not differentiated
+    it too; left to the walkers' vmap, see ``_MIN_BATCH``). Not differentiated
     (``custom_vmap``; the simulations' phi-derivatives come from the derivative levels)."""
     return jnp.cos(jnp.arccos(u)[..., None] * _PIECE_K)
 
