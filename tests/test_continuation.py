@@ -53,8 +53,11 @@ def test_device_order_deals_neighbours_to_different_devices_and_pads_with_the_la
         device_order(0, 2)
 
 
+BATCH_ATOL = 1e-11  # [rad, m]: ten times the measured difference (see the test's docstring)
 SLOPES = (-1.0, -0.6, -0.8)  # three members: on two devices one is a padding copy
-WALK_STEPS = 2
+# the quick reproduction's protocol (3 slopes, 10 steps, the pin walker on one device in a test process):
+# the in-process walks share that compiled program (tests/test_reproduce.py), whichever runs first
+WALK_STEPS = 10
 
 _SPLIT = textwrap.dedent(
     """
@@ -99,8 +102,9 @@ def _protocol_inputs():
 
 def test_walk_slopes_members_equal_single_walks_on_one_device_and_split_over_two(tmp_path):
     """The batch over slopes (vmap, the default) runs each member as its own walk with its own step
-    sizes: its states equal a single call's (measured bit for bit; 1e-12 allows batched kernels'
-    last-bit rounding before it grows at impacts), on one device and split over two forced host devices
+    sizes: its states equal a single call's to rounding (the batch solves its Newton systems by
+    Gauss-Jordan, a single walk by LAPACK: measured 1.1e-12 apart after 10 steps, the last bits grown
+    at the impacts), on one device and split over two forced host devices
     (a subprocess: XLA_FLAGS must be set before jax starts), where the members are dealt out and
     padded."""
     import jax.numpy as jnp
@@ -121,7 +125,7 @@ def test_walk_slopes_members_equal_single_walks_on_one_device_and_split_over_two
         text=True,
     )
     recs = c.walk_slopes(p, cfg, slopes, q0, qd0, n_steps)
-    assert [r["steps"] for r in recs] == [2, 2, 2] and all(r["stable"] for r in recs), recs
+    assert [r["steps"] for r in recs] == [WALK_STEPS] * 3 and all(r["stable"] for r in recs), recs
     many = c.walk_batch(p, cfg, slopes, q0, qd0, n_steps)
     n_out = int(math.ceil(n_steps * c.SECONDS_PER_STEP / c.WALK_OUT_DT))
     singles = [
@@ -131,14 +135,14 @@ def test_walk_slopes_members_equal_single_walks_on_one_device_and_split_over_two
         for i, s in enumerate(slopes)
     ]
     for i, one in enumerate(singles):
-        np.testing.assert_allclose(many.q[i], np.asarray(one.q), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(many.q[i], np.asarray(one.q), rtol=0, atol=BATCH_ATOL)
     _, err = run.communicate()
     assert run.returncode == 0, err[-3000:]
     split = np.load(out)
-    assert split["steps"].tolist() == [2, 2, 2]
+    assert split["steps"].tolist() == [WALK_STEPS] * 3
     for i, one in enumerate(singles):
         np.testing.assert_allclose(
-            split["q"][i], np.asarray(one.q), rtol=0, atol=1e-12, err_msg=f"member {i}"
+            split["q"][i], np.asarray(one.q), rtol=0, atol=BATCH_ATOL, err_msg=f"member {i}"
         )
         np.testing.assert_array_equal(split["t"][i], np.asarray(one.t))
     assert jnp.asarray(many.q).shape[0] == len(slopes)

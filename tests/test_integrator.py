@@ -74,7 +74,7 @@ def test_gauss_jordan_solve_matches_lapack_pivots_and_batches():
     argument is batched."""
     from jaxwalk import _linalg
 
-    gj = _linalg.gauss_jordan_solve
+    gj = jax.jit(_linalg.gauss_jordan_solve)  # op by op, the unrolled elimination took ~40 s
     rng = np.random.default_rng(3)
     for n in (1, 6, 12):
         a = rng.normal(size=(n, n)) + n * np.eye(n) * rng.choice([-1, 1], size=n)
@@ -101,9 +101,14 @@ def test_gauss_jordan_solve_matches_lapack_pivots_and_batches():
     assert lapack_calls(jax.vmap(_linalg.solve, in_axes=(None, 0)), A[0], B) == 0
     assert lapack_calls(jax.vmap(_linalg.inverse), A) == 0
     np.testing.assert_allclose(
-        jax.vmap(_linalg.solve)(A, B), np.linalg.solve(A, B[..., None])[..., 0], rtol=SOLVE_RTOL, atol=1e-14
+        jax.jit(jax.vmap(_linalg.solve))(A, B),
+        np.linalg.solve(A, B[..., None])[..., 0],
+        rtol=SOLVE_RTOL,
+        atol=1e-14,
     )
-    np.testing.assert_allclose(jax.vmap(_linalg.inverse)(A), np.linalg.inv(A), rtol=SOLVE_RTOL, atol=1e-14)
+    np.testing.assert_allclose(
+        jax.jit(jax.vmap(_linalg.inverse))(A), np.linalg.inv(A), rtol=SOLVE_RTOL, atol=1e-14
+    )
     np.testing.assert_allclose(_linalg.inverse(A[0]), np.linalg.inv(A[0]), rtol=SOLVE_RTOL, atol=1e-14)
 
 
