@@ -6,7 +6,9 @@ matrix, so under ``vmap`` a batch of B walkers makes B calls, one matrix after t
 (:func:`gauss_jordan_solve`: unrolled, a few fused operations per column), the elimination is
 elementwise across the batch, and XLA fuses and vectorises it; for a single walker it only adds
 operations to compile (~1 s per walk program) for no measured gain. :func:`solve` and :func:`inverse`
-therefore take LAPACK unbatched and Gauss-Jordan under ``vmap`` (``jax.custom_batching.custom_vmap``).
+therefore take LAPACK unbatched and Gauss-Jordan under ``vmap`` (``jax.custom_batching.custom_vmap``),
+and Gauss-Jordan unbatched too where ``JAXWALK_SMALL_LOOPS`` is set (a loop holding a LAPACK call cannot
+be compiled as one function: :mod:`jaxwalk._xla`).
 They are for matrices whose derivatives are not wanted (the Newton matrix, the error filter): their
 inputs are ``stop_gradient``-ed (``custom_vmap`` has no derivative rules of its own).
 """
@@ -48,9 +50,16 @@ def gauss_jordan_solve(a, b):
     return m[:, 0] if vec else m
 
 
+def _small_loops() -> bool:
+    """Whether this process asked for small loops (read when a program is traced)."""
+    from jaxwalk._xla import small_loops
+
+    return small_loops() > 0
+
+
 @custom_vmap
 def _solve(a, b):
-    return jnp.linalg.solve(a, b)
+    return gauss_jordan_solve(a, b) if _small_loops() else jnp.linalg.solve(a, b)
 
 
 @_solve.def_vmap
@@ -65,6 +74,8 @@ def _solve_vmap(axis_size, in_batched, a, b):
 
 @custom_vmap
 def _inverse(a):
+    if _small_loops():
+        return gauss_jordan_solve(a, jnp.eye(a.shape[-1], dtype=a.dtype))
     return jnp.linalg.inv(a)
 
 
@@ -76,15 +87,16 @@ def _inverse_vmap(axis_size, in_batched, a):
 
 
 def solve(a, b):
-    """``x`` with ``a x = b`` (a (n, n), b (n,) or (n, k)), not differentiated: LAPACK for one system,
-    :func:`gauss_jordan_solve` under ``vmap``."""
+    """``x`` with ``a x = b`` (a (n, n), b (n,) or (n, k)), not differentiated: LAPACK for one system
+    (:func:`gauss_jordan_solve` with ``JAXWALK_SMALL_LOOPS``), :func:`gauss_jordan_solve` under ``vmap``."""
     _check(a, b)
     return _solve(jax.lax.stop_gradient(a), jax.lax.stop_gradient(b))
 
 
 def inverse(a):
     """``a^-1`` of an (n, n) matrix, not differentiated (for many solves with one matrix: a product
-    each): LAPACK for one matrix, :func:`gauss_jordan_solve` of the identity under ``vmap``."""
+    each): LAPACK for one matrix (Gauss-Jordan with ``JAXWALK_SMALL_LOOPS``), :func:`gauss_jordan_solve`
+    of the identity under ``vmap``."""
     if a.ndim != 2 or a.shape[0] != a.shape[1]:
         raise ValueError(f"inverse: need an (n, n) matrix, got shape {a.shape}")
     return _inverse(jax.lax.stop_gradient(a))

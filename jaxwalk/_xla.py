@@ -39,6 +39,19 @@ batch of 40 (the Fig. 8 batch) over 1 s in 0.652 s against 0.656-0.684 s. Single
 reported YNNPACK fusions miscompiling large float64 batches in jaxlib 0.11 and turned them off the same
 way.)
 
+**Small loops as one function** (opt-in: ``JAXWALK_SMALL_LOOPS=1``, or a byte threshold such as
+``JAXWALK_SMALL_LOOPS=262144``). XLA:CPU runs a program as a sequence of thunks, one per kernel, and a
+single walker's kernels are tiny: under ``perf`` a single pin walk spent 44 % of its time in XLA's thunk
+executor, 11 % in malloc / free and 31 % in the compiled kernels (151 kernels per step body, 46 per
+Newton iteration; ``benchmarks/kernels.py --perf``). XLA compiles a while loop whose body accesses
+fewer than ``xla_cpu_small_while_loop_byte_threshold`` bytes, and holds no custom call, into one
+function instead (``--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=N``). With the
+option jaxwalk sets that threshold (:data:`SMALL_LOOP_BYTES` for ``1``) and solves a single walker's
+linear systems by Gauss-Jordan elimination instead of LAPACK (:mod:`jaxwalk._linalg`), so that the
+adaptive step loop qualifies. Single walks then run 2.5-3.5x faster, but their programs, and batched
+ones far more, compile 1.5-3x longer (``benchmarks/small_loops.py``; benchmarks/README.md, "Small
+loops"): worth it for many walks from one compiled program, not for one walk, and off by default.
+
 Each is left alone when the user set it (``XLA_FLAGS`` names the flag, ``PJRT_NPROC`` is set), and
 all when ``JAXWALK_KEEP_XLA_FLAGS`` is set.
 XLA reads ``XLA_FLAGS`` once, when its backend starts: importing jaxwalk after JAX has run a
@@ -59,6 +72,27 @@ FLAG = FLAGS[0]
 THREADS = "1"
 
 
+#: the while-loop byte threshold ``JAXWALK_SMALL_LOOPS=1`` sets (1 MiB: the single walkers' step loops
+#: qualify, measured with 64 KiB, 256 KiB and 1 MiB; see :func:`small_loops`)
+SMALL_LOOP_BYTES = 1 << 20
+_SMALL_LOOPS = "xla_cpu_small_while_loop_byte_threshold"
+
+
+def small_loops(environ=None) -> int:
+    """The byte threshold ``JAXWALK_SMALL_LOOPS`` asks for (0: off, the default).
+
+    Raises:
+        ValueError: the variable is set to something other than a non-negative integer.
+    """
+    environ = os.environ if environ is None else environ
+    raw = environ.get("JAXWALK_SMALL_LOOPS", "").strip()
+    if raw in ("", "0"):
+        return 0
+    if not raw.isdigit():
+        raise ValueError(f"JAXWALK_SMALL_LOOPS must be 1 or a byte threshold (an integer), got {raw!r}")
+    return SMALL_LOOP_BYTES if raw == "1" else int(raw)
+
+
 def _name(flag: str) -> str:
     return flag.lstrip("-").split("=", 1)[0]
 
@@ -73,6 +107,9 @@ def configure(environ=None) -> bool:
     environ.setdefault("PJRT_NPROC", THREADS)
     flags = environ.get("XLA_FLAGS", "")
     added = [f for f in FLAGS if _name(f) not in flags]
+    threshold = small_loops(environ)
+    if threshold and "xla_backend_extra_options" not in flags:
+        added.append(f"--xla_backend_extra_options={_SMALL_LOOPS}={threshold}")
     if not added:
         return False
     environ["XLA_FLAGS"] = " ".join([flags, *added]).strip()

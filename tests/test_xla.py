@@ -2,7 +2,11 @@
 
 import os
 
+import pytest
+
 from jaxwalk import _xla
+
+SMALL_LOOPS_ATOL = 1e-11  # [rad, m]: 1 s walks, LAPACK against Gauss-Jordan, measured 2.4e-14 apart
 
 
 def test_flag_is_added_to_existing_flags():
@@ -39,3 +43,85 @@ def test_this_process_runs_with_the_flag():
     flags = os.environ.get("XLA_FLAGS", "")
     assert all(f in flags for f in _xla.FLAGS) or os.environ.get("JAXWALK_KEEP_XLA_FLAGS")
     assert os.environ.get("PJRT_NPROC") or os.environ.get("JAXWALK_KEEP_XLA_FLAGS")
+
+
+def test_small_loops_are_opt_in_and_name_a_bad_value():
+    assert _xla.small_loops({}) == 0 and _xla.small_loops({"JAXWALK_SMALL_LOOPS": "0"}) == 0
+    assert _xla.small_loops({"JAXWALK_SMALL_LOOPS": "1"}) == _xla.SMALL_LOOP_BYTES
+    assert _xla.small_loops({"JAXWALK_SMALL_LOOPS": "262144"}) == 262144
+    with pytest.raises(ValueError, match="JAXWALK_SMALL_LOOPS must be"):
+        _xla.small_loops({"JAXWALK_SMALL_LOOPS": "yes"})
+    env = {"JAXWALK_SMALL_LOOPS": "1"}
+    _xla.configure(env)
+    assert (
+        f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={1 << 20}" in env["XLA_FLAGS"]
+    )
+    mine = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=0"  # the user's: kept
+    env = {"JAXWALK_SMALL_LOOPS": "1", "XLA_FLAGS": mine}
+    _xla.configure(env)
+    assert env["XLA_FLAGS"].count("xla_backend_extra_options") == 1 and mine in env["XLA_FLAGS"]
+    env = {}
+    _xla.configure(env)
+    assert "xla_backend_extra_options" not in env["XLA_FLAGS"]
+
+
+def test_small_loops_take_gauss_jordan_for_one_walker(monkeypatch):
+    """With JAXWALK_SMALL_LOOPS a single walker's solves are Gauss-Jordan (no LAPACK call, which would keep
+    XLA from compiling the step loop as one function); the same answer as LAPACK's."""
+    import jax
+    import numpy as np
+
+    from jaxwalk import _linalg
+
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(size=(12, 12)) + 12 * np.eye(12), rng.normal(size=12)
+
+    def lapack(f, *x):  # a new function each time: jit's trace cache must not answer
+        return jax.jit(lambda *y: f(*y)).lower(*x).as_text().count("lapack")
+
+    assert lapack(_linalg.solve, a, b) > 0 and lapack(_linalg.inverse, a) > 0
+    monkeypatch.setenv("JAXWALK_SMALL_LOOPS", "1")
+    assert lapack(_linalg.solve, a, b) == 0 and lapack(_linalg.inverse, a) == 0
+    np.testing.assert_allclose(jax.jit(lambda *y: _linalg.solve(*y))(a, b), np.linalg.solve(a, b), rtol=1e-12)
+    np.testing.assert_allclose(
+        jax.jit(lambda y: _linalg.inverse(y))(a), np.linalg.inv(a), rtol=1e-12, atol=1e-15
+    )
+
+
+_SMALL_WALK = """
+import sys, json
+import jaxwalk, jax, numpy as np
+from jaxwalk import WalkerConfig, default_params
+from jaxwalk.initial import initial_state
+from jaxwalk.simulate import simulate_adaptive
+p, cfg = default_params(-1.0), WalkerConfig(knee="pin")
+s0 = initial_state(p, "pin")
+c = simulate_adaptive.lower(p, s0, cfg, 100, 0.01).compile()
+tr = c(p, s0, 0.01)
+print(json.dumps(dict(q=np.asarray(tr.q).tolist(), steps=int(tr.n_steps.sum()),
+                      small_calls=c.as_text().count('xla_cpu_small_call="true"'))))
+"""
+
+
+@pytest.mark.slow  # two walk programs compiled in child processes (~40 s)
+def test_small_loops_walk_equals_the_default_one():
+    """A 1 s pin walk with JAXWALK_SMALL_LOOPS=1 (its step loop compiled as one function) takes the same
+    steps as the default (472) and stays within rounding of it (Gauss-Jordan instead of LAPACK; over 100
+    steps the impacts amplify such differences to ~1e-5, benchmarks/small_loops.py)."""
+    import json
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    runs = {}
+    for small in ("0", "1"):
+        env = dict(os.environ, JAXWALK_SMALL_LOOPS=small)
+        env.pop("XLA_FLAGS", None)
+        out = subprocess.run(
+            [sys.executable, "-c", _SMALL_WALK], env=env, capture_output=True, text=True, check=True
+        )
+        runs[small] = json.loads(out.stdout.splitlines()[-1])
+    assert runs["1"]["small_calls"] > runs["0"]["small_calls"]
+    assert runs["1"]["steps"] == runs["0"]["steps"]
+    np.testing.assert_allclose(runs["1"]["q"], runs["0"]["q"], rtol=0, atol=SMALL_LOOPS_ATOL)
