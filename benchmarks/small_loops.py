@@ -1,17 +1,19 @@
-"""``JAXWALK_SMALL_LOOPS``: XLA:CPU's small while loops compiled as one function, against the default.
+"""``JAXWALK_SMALL_LOOPS`` and LLVM's optimisation level: small while loops compiled as one function.
 
-Each setting runs in its own child process (XLA reads ``XLA_FLAGS`` once, when its backend starts; no
-persistent compilation cache), on the default walkers at -1 deg from ``initial_state``:
+Each variant runs in its own child process (XLA reads ``XLA_FLAGS`` once, when its backend starts; no
+persistent compilation cache): the default; ``--xla_backend_optimization_level=1`` (LLVM -O1 instead
+of -O3) alone; ``JAXWALK_SMALL_LOOPS=1`` alone; both. On the default walkers at -1 deg from
+``initial_state``:
 
 * **walk**: one ``simulate_adaptive`` walk of ``--seconds`` (75 s: the paper's 100 steps) sampled every
   10 ms: cold compile, then the median of ``--repeats`` runs, the steps taken, the end state;
 * **batch**: ``--batch`` walkers (slopes -1.2..-0.8 deg) of ``--batch-seconds`` each, ``jit(vmap)``-ed on
   one device: compile, then one timed run.
 
-Printed side by side with the ratio on / off, and the largest end-state difference between them.
+Printed side by side with the ratios to the default, and the largest end-state difference from it.
 
-    python benchmarks/small_loops.py            # both knees (~6 min)
-    python benchmarks/small_loops.py --quick    # 5 s walks, batch of 4 over 1 s (~3 min)
+    python benchmarks/small_loops.py            # both knees, four variants (~12 min)
+    python benchmarks/small_loops.py --quick    # 5 s walks, batch of 4 over 1 s (~5 min)
 """
 
 from __future__ import annotations
@@ -64,21 +66,29 @@ print("RESULT " + json.dumps(out))
 """
 
 
-def run_child(small: bool, args) -> dict:
+#: (label, JAXWALK_SMALL_LOOPS, extra XLA_FLAGS)
+VARIANTS = (
+    ("default", "", ""),
+    ("-O1", "", "--xla_backend_optimization_level=1"),
+    ("small loops", "1", ""),
+    ("small + -O1", "1", "--xla_backend_optimization_level=1"),
+)
+
+
+def run_child(variant, args) -> dict:
+    label, small, flags = variant
     env = dict(os.environ)
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
     env["JAX_ENABLE_X64"] = "1"
-    if small:
-        env["JAXWALK_SMALL_LOOPS"] = "1"
-    else:
-        env.pop("JAXWALK_SMALL_LOOPS", None)
+    env["JAXWALK_SMALL_LOOPS"] = small
+    env["XLA_FLAGS"] = " ".join(f for f in (os.environ.get("XLA_FLAGS", ""), flags) if f)
     argv = [str(args.seconds), str(args.repeats), str(args.batch), str(args.batch_seconds)]
     proc = subprocess.run(
         [sys.executable, "-c", CHILD, *argv], cwd=REPO, env=env, capture_output=True, text=True, check=False
     )
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
     if proc.returncode != 0 or not lines:
-        raise SystemExit(f"child (small loops {small}) failed:\n{proc.stderr[-3000:]}")
+        raise SystemExit(f"child ({label}) failed:\n{proc.stderr[-3000:]}")
     return json.loads(lines[-1][len("RESULT ") :])
 
 
@@ -93,27 +103,32 @@ def main(argv=None) -> int:
     if args.quick:
         args.seconds, args.repeats, args.batch, args.batch_seconds = 5.0, 2, 4, 1.0
     print(f"load before: {os.getloadavg()[0]:.2f}", flush=True)
-    off, on = run_child(False, args), run_child(True, args)
-    print(f"{'':38s}{'default':>10s}{'small loops':>13s}{'ratio':>8s}")
+    res = [run_child(v, args) for v in VARIANTS]
+    labels = [v[0] for v in VARIANTS]
+    print(f"{'':36s}" + "".join(f"{x:>13s}" for x in labels) + "   ratios to the default")
     for knee in ("pin", "fourbar"):
-        a, b = off[knee], on[knee]
+        base = res[0][knee]
         for key, label in (
             ("compile_s", f"walk {args.seconds:g} s: cold compile [s]"),
             ("run_s", f"walk {args.seconds:g} s: run [s]"),
             ("batch_compile_s", f"batch {args.batch} x {args.batch_seconds:g} s: compile [s]"),
             ("batch_run_s", f"batch {args.batch} x {args.batch_seconds:g} s: run [s]"),
         ):
-            print(f"{knee + ' ' + label:38s}{a[key]:10.3f}{b[key]:13.3f}{b[key] / a[key]:8.2f}")
-        dq = max(abs(x - y) for x, y in zip(a["q"], b["q"], strict=True))
-        dqb = max(
-            abs(x - y)
-            for r, s in zip(a["batch_q"], b["batch_q"], strict=True)
-            for x, y in zip(r, s, strict=True)
-        )
-        print(
-            f"{knee}: steps {a['steps']} / {b['steps']}, status {a['status']} / {b['status']}, "
-            f"end states {dq:.1e} apart (walk), {dqb:.1e} (batch)"
-        )
+            vals = [r[knee][key] for r in res]
+            ratios = " / ".join(f"{v / base[key]:.2f}" for v in vals[1:])
+            print(f"{knee + ' ' + label:36s}" + "".join(f"{v:13.3f}" for v in vals) + f"   {ratios}")
+        for lab, r in zip(labels[1:], res[1:], strict=True):
+            b = r[knee]
+            dq = max(abs(x - y) for x, y in zip(base["q"], b["q"], strict=True))
+            dqb = max(
+                abs(x - y)
+                for u, w in zip(base["batch_q"], b["batch_q"], strict=True)
+                for x, y in zip(u, w, strict=True)
+            )
+            print(
+                f"  {knee} {lab}: steps {b['steps']} (default {base['steps']}), status {b['status']}, "
+                f"end state {dq:.1e} from the default's (walk), {dqb:.1e} (batch)"
+            )
     print(f"load after: {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -1,14 +1,14 @@
-"""Small dense linear solves for the adaptive step: LAPACK for one walker, Gauss-Jordan for a batch.
+"""Small dense linear solves for the adaptive step: Gauss-Jordan elimination in array operations.
 
 On XLA:CPU, LAPACK (``jnp.linalg.solve``, ``jnp.linalg.inv``) is a custom call into OpenBLAS per
 matrix, so under ``vmap`` a batch of B walkers makes B calls, one matrix after the other (OpenBLAS was
 16 % of a vmapped batch of 20 pin walkers' time under ``perf`` at 3162255). Written as array operations
 (:func:`gauss_jordan_solve`: unrolled, a few fused operations per column), the elimination is
-elementwise across the batch, and XLA fuses and vectorises it; for a single walker it only adds
-operations to compile (~1 s per walk program) for no measured gain. :func:`solve` and :func:`inverse`
-therefore take LAPACK unbatched and Gauss-Jordan under ``vmap`` (``jax.custom_batching.custom_vmap``),
-and Gauss-Jordan unbatched too where ``JAXWALK_SMALL_LOOPS`` is set (a loop holding a LAPACK call cannot
-be compiled as one function: :mod:`jaxwalk._xla`).
+elementwise across the batch, and XLA fuses and vectorises it. For a single walker it lets XLA compile
+the adaptive step loop as one function (a loop holding a LAPACK call never is; :mod:`jaxwalk._xla`).
+:func:`solve` and :func:`inverse` take Gauss-Jordan under ``vmap`` (``jax.custom_batching.custom_vmap``),
+and for one system too where ``XLA_FLAGS`` sets a small-loop threshold, as jaxwalk does by default;
+LAPACK otherwise (``JAXWALK_SMALL_LOOPS=0``).
 They are for matrices whose derivatives are not wanted (the Newton matrix, the error filter): their
 inputs are ``stop_gradient``-ed (``custom_vmap`` has no derivative rules of its own).
 """
@@ -51,10 +51,10 @@ def gauss_jordan_solve(a, b):
 
 
 def _small_loops() -> bool:
-    """Whether this process asked for small loops (read when a program is traced)."""
-    from jaxwalk._xla import small_loops
+    """Whether XLA compiles small loops as one function in this process (read when a program is traced)."""
+    from jaxwalk._xla import small_loops_active
 
-    return small_loops() > 0
+    return small_loops_active()
 
 
 @custom_vmap
@@ -87,16 +87,17 @@ def _inverse_vmap(axis_size, in_batched, a):
 
 
 def solve(a, b):
-    """``x`` with ``a x = b`` (a (n, n), b (n,) or (n, k)), not differentiated: LAPACK for one system
-    (:func:`gauss_jordan_solve` with ``JAXWALK_SMALL_LOOPS``), :func:`gauss_jordan_solve` under ``vmap``."""
+    """``x`` with ``a x = b`` (a (n, n), b (n,) or (n, k)), not differentiated: :func:`gauss_jordan_solve`
+    under ``vmap`` and, with small loops on (jaxwalk's default, :mod:`jaxwalk._xla`), for one system;
+    LAPACK for one system with small loops off (``JAXWALK_SMALL_LOOPS=0``)."""
     _check(a, b)
     return _solve(jax.lax.stop_gradient(a), jax.lax.stop_gradient(b))
 
 
 def inverse(a):
     """``a^-1`` of an (n, n) matrix, not differentiated (for many solves with one matrix: a product
-    each): LAPACK for one matrix (Gauss-Jordan with ``JAXWALK_SMALL_LOOPS``), :func:`gauss_jordan_solve`
-    of the identity under ``vmap``."""
+    each): :func:`gauss_jordan_solve` of the identity (LAPACK for one matrix with small loops off; see
+    :func:`solve`)."""
     if a.ndim != 2 or a.shape[0] != a.shape[1]:
         raise ValueError(f"inverse: need an (n, n) matrix, got shape {a.shape}")
     return _inverse(jax.lax.stop_gradient(a))

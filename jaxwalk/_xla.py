@@ -39,18 +39,23 @@ batch of 40 (the Fig. 8 batch) over 1 s in 0.652 s against 0.656-0.684 s. Single
 reported YNNPACK fusions miscompiling large float64 batches in jaxlib 0.11 and turned them off the same
 way.)
 
-**Small loops as one function** (opt-in: ``JAXWALK_SMALL_LOOPS=1``, or a byte threshold such as
-``JAXWALK_SMALL_LOOPS=262144``). XLA:CPU runs a program as a sequence of thunks, one per kernel, and a
-single walker's kernels are tiny: under ``perf`` a single pin walk spent 44 % of its time in XLA's thunk
-executor, 11 % in malloc / free and 31 % in the compiled kernels (151 kernels per step body, 46 per
-Newton iteration; ``benchmarks/kernels.py --perf``). XLA compiles a while loop whose body accesses
-fewer than ``xla_cpu_small_while_loop_byte_threshold`` bytes, and holds no custom call, into one
-function instead (``--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=N``). With the
-option jaxwalk sets that threshold (:data:`SMALL_LOOP_BYTES` for ``1``) and solves a single walker's
-linear systems by Gauss-Jordan elimination instead of LAPACK (:mod:`jaxwalk._linalg`), so that the
-adaptive step loop qualifies. Single walks then run 2.5-3.5x faster, but their programs, and batched
-ones far more, compile 1.5-3x longer (``benchmarks/small_loops.py``; benchmarks/README.md, "Small
-loops"): worth it for many walks from one compiled program, not for one walk, and off by default.
+**Small loops as one function, LLVM at -O1** (``--xla_backend_extra_options=
+xla_cpu_small_while_loop_byte_threshold=1048576``, ``--xla_backend_optimization_level=1``;
+``JAXWALK_SMALL_LOOPS=0`` turns the first off, ``JAXWALK_SMALL_LOOPS=N`` sets another byte threshold).
+XLA:CPU runs a program as a sequence of thunks, one per kernel, and a single walker's kernels are tiny:
+under ``perf`` a single pin walk spent 44 % of its time in XLA's thunk executor, 11 % in malloc / free
+and 31 % in the compiled kernels (151 kernels per step body, 46 per Newton iteration;
+``benchmarks/kernels.py --perf``). XLA compiles a while loop whose body accesses fewer bytes than the
+threshold (default 1024), and holds no custom call, into one function instead; jaxwalk raises the
+threshold to :data:`SMALL_LOOP_BYTES` and solves a single walker's linear systems by Gauss-Jordan
+elimination instead of LAPACK (:mod:`jaxwalk._linalg`), so that its adaptive step loop qualifies. That
+one function compiles 1.4-1.5x longer at LLVM's default -O3 and about as long as before at -O1, which
+also compiles every other program faster. ``benchmarks/small_loops.py`` (four variants in fresh
+processes, one run, quiet): the 100-step walk pin 1.56 -> 0.45 s, four-bar 2.62 -> 1.02 s, cold compile
+7.2 -> 7.8 s / 10.3 -> 11.5 s; a vmapped batch of 20 over 3 s compiles in 0.74x / 0.85x the time and
+runs in 0.84x / 1.00x; steps and results as before to rounding (end states of 100 steps 2e-5 apart,
+as any change of rounding gives after 100 impacts; 1 s walks 2.4e-14). -O1 alone: compiles 0.83-0.94x,
+runs 0.85-0.99x.
 
 Each is left alone when the user set it (``XLA_FLAGS`` names the flag, ``PJRT_NPROC`` is set), and
 all when ``JAXWALK_KEEP_XLA_FLAGS`` is set.
@@ -66,31 +71,49 @@ import warnings
 
 #: the XLA flags jaxwalk sets (each unless ``XLA_FLAGS`` already names it); :data:`FLAG` is the one
 #: large four-bar programs need to compile at all
-FLAGS = ("--xla_cpu_use_fusion_emitters=false", "--xla_cpu_experimental_ynn_fusion_type=")
+FLAGS = (
+    "--xla_cpu_use_fusion_emitters=false",
+    "--xla_cpu_experimental_ynn_fusion_type=",
+    "--xla_backend_optimization_level=1",
+)
 FLAG = FLAGS[0]
 #: XLA:CPU's threads per device (its intra-op pool), read from ``PJRT_NPROC`` when the backend starts
 THREADS = "1"
 
 
-#: the while-loop byte threshold ``JAXWALK_SMALL_LOOPS=1`` sets (1 MiB: the single walkers' step loops
-#: qualify, measured with 64 KiB, 256 KiB and 1 MiB; see :func:`small_loops`)
+#: the while-loop byte threshold jaxwalk sets (1 MiB: a single walker's step loop qualifies; with 64 KiB
+#: or 256 KiB only parts of it did, and walks ran 1.3-3x slower; see :func:`small_loops`)
 SMALL_LOOP_BYTES = 1 << 20
 _SMALL_LOOPS = "xla_cpu_small_while_loop_byte_threshold"
 
 
 def small_loops(environ=None) -> int:
-    """The byte threshold ``JAXWALK_SMALL_LOOPS`` asks for (0: off, the default).
+    """The small-loop byte threshold: :data:`SMALL_LOOP_BYTES` unless ``JAXWALK_SMALL_LOOPS`` says
+    otherwise (``0``: off, XLA's default; ``1``: the default; another integer: that threshold).
 
     Raises:
         ValueError: the variable is set to something other than a non-negative integer.
     """
     environ = os.environ if environ is None else environ
     raw = environ.get("JAXWALK_SMALL_LOOPS", "").strip()
-    if raw in ("", "0"):
+    if raw == "0":
         return 0
+    if raw == "":
+        return SMALL_LOOP_BYTES
     if not raw.isdigit():
         raise ValueError(f"JAXWALK_SMALL_LOOPS must be 1 or a byte threshold (an integer), got {raw!r}")
     return SMALL_LOOP_BYTES if raw == "1" else int(raw)
+
+
+def small_loops_active(environ=None) -> bool:
+    """Whether ``XLA_FLAGS`` sets a positive small-loop threshold (what XLA will do; read when jaxwalk
+    traces a program, to choose its linear solves: :mod:`jaxwalk._linalg`)."""
+    environ = os.environ if environ is None else environ
+    for part in environ.get("XLA_FLAGS", "").replace(",", " ").split():
+        if part.startswith(_SMALL_LOOPS + "=") or f"{_SMALL_LOOPS}=" in part:
+            value = part.split(f"{_SMALL_LOOPS}=", 1)[1]
+            return value.isdigit() and int(value) > 0
+    return False
 
 
 def _name(flag: str) -> str:

@@ -9,24 +9,37 @@ from jaxwalk import _xla
 SMALL_LOOPS_ATOL = 1e-11  # [rad, m]: 1 s walks, LAPACK against Gauss-Jordan, measured 2.4e-14 apart
 
 
+SMALL = f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={1 << 20}"
+
+
 def test_flag_is_added_to_existing_flags():
     env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
     assert _xla.configure(env)
-    assert env["XLA_FLAGS"] == "--xla_force_host_platform_device_count=2 " + " ".join(_xla.FLAGS)
+    assert env["XLA_FLAGS"] == " ".join(["--xla_force_host_platform_device_count=2", *_xla.FLAGS, SMALL])
     assert not _xla.configure(env)  # idempotent
-    assert env["XLA_FLAGS"].count("xla_cpu_use_fusion_emitters") == 1
-    assert env["XLA_FLAGS"].count("xla_cpu_experimental_ynn_fusion_type") == 1
+    for flag in (*_xla.FLAGS, SMALL):
+        assert env["XLA_FLAGS"].count(flag.split("=")[0]) == 1, flag
+    assert _xla.small_loops_active(env)
 
 
 def test_user_choice_and_opt_out_are_respected():
-    env = {"XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"}  # one chosen: kept, the other added
+    env = {"XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"}  # one chosen: kept, the others added
     assert _xla.configure(env)
-    assert env["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true --xla_cpu_experimental_ynn_fusion_type="
-    both = "--xla_cpu_use_fusion_emitters=true --xla_cpu_experimental_ynn_fusion_type=ynn_fusion_elementwise"
-    env = {"XLA_FLAGS": both}
-    assert not _xla.configure(env) and env["XLA_FLAGS"] == both
+    assert env["XLA_FLAGS"] == " ".join(["--xla_cpu_use_fusion_emitters=true", *_xla.FLAGS[1:], SMALL])
+    mine = " ".join(
+        [
+            "--xla_cpu_use_fusion_emitters=true",
+            "--xla_cpu_experimental_ynn_fusion_type=ynn_fusion_elementwise",
+            "--xla_backend_optimization_level=3",
+            "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=0",
+        ]
+    )
+    env = {"XLA_FLAGS": mine}
+    assert not _xla.configure(env) and env["XLA_FLAGS"] == mine
+    assert not _xla.small_loops_active(env)
     env = {"JAXWALK_KEEP_XLA_FLAGS": "1"}
     assert not _xla.configure(env) and "XLA_FLAGS" not in env and "PJRT_NPROC" not in env
+    assert not _xla.small_loops_active(env)
 
 
 def test_one_thread_per_device_unless_the_user_chose():
@@ -45,29 +58,23 @@ def test_this_process_runs_with_the_flag():
     assert os.environ.get("PJRT_NPROC") or os.environ.get("JAXWALK_KEEP_XLA_FLAGS")
 
 
-def test_small_loops_are_opt_in_and_name_a_bad_value():
-    assert _xla.small_loops({}) == 0 and _xla.small_loops({"JAXWALK_SMALL_LOOPS": "0"}) == 0
-    assert _xla.small_loops({"JAXWALK_SMALL_LOOPS": "1"}) == _xla.SMALL_LOOP_BYTES
+def test_small_loops_are_on_unless_turned_off_and_a_bad_value_is_named():
+    assert _xla.small_loops({}) == _xla.SMALL_LOOP_BYTES == _xla.small_loops({"JAXWALK_SMALL_LOOPS": "1"})
+    assert _xla.small_loops({"JAXWALK_SMALL_LOOPS": "0"}) == 0
     assert _xla.small_loops({"JAXWALK_SMALL_LOOPS": "262144"}) == 262144
     with pytest.raises(ValueError, match="JAXWALK_SMALL_LOOPS must be"):
         _xla.small_loops({"JAXWALK_SMALL_LOOPS": "yes"})
-    env = {"JAXWALK_SMALL_LOOPS": "1"}
+    env = {"JAXWALK_SMALL_LOOPS": "0"}
     _xla.configure(env)
-    assert (
-        f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={1 << 20}" in env["XLA_FLAGS"]
-    )
-    mine = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=0"  # the user's: kept
-    env = {"JAXWALK_SMALL_LOOPS": "1", "XLA_FLAGS": mine}
+    assert "xla_backend_extra_options" not in env["XLA_FLAGS"] and not _xla.small_loops_active(env)
+    env = {"JAXWALK_SMALL_LOOPS": "262144"}
     _xla.configure(env)
-    assert env["XLA_FLAGS"].count("xla_backend_extra_options") == 1 and mine in env["XLA_FLAGS"]
-    env = {}
-    _xla.configure(env)
-    assert "xla_backend_extra_options" not in env["XLA_FLAGS"]
+    assert "xla_cpu_small_while_loop_byte_threshold=262144" in env["XLA_FLAGS"]
 
 
 def test_small_loops_take_gauss_jordan_for_one_walker(monkeypatch):
-    """With JAXWALK_SMALL_LOOPS a single walker's solves are Gauss-Jordan (no LAPACK call, which would keep
-    XLA from compiling the step loop as one function); the same answer as LAPACK's."""
+    """With small loops on a single walker's solves are Gauss-Jordan (no LAPACK call, which would keep
+    XLA from compiling the step loop as one function), with them off LAPACK; the same answers."""
     import jax
     import numpy as np
 
@@ -79,8 +86,9 @@ def test_small_loops_take_gauss_jordan_for_one_walker(monkeypatch):
     def lapack(f, *x):  # a new function each time: jit's trace cache must not answer
         return jax.jit(lambda *y: f(*y)).lower(*x).as_text().count("lapack")
 
+    monkeypatch.setenv("XLA_FLAGS", SMALL.replace(str(1 << 20), "0"))  # off (read when tracing)
     assert lapack(_linalg.solve, a, b) > 0 and lapack(_linalg.inverse, a) > 0
-    monkeypatch.setenv("JAXWALK_SMALL_LOOPS", "1")
+    monkeypatch.setenv("XLA_FLAGS", SMALL)
     assert lapack(_linalg.solve, a, b) == 0 and lapack(_linalg.inverse, a) == 0
     np.testing.assert_allclose(jax.jit(lambda *y: _linalg.solve(*y))(a, b), np.linalg.solve(a, b), rtol=1e-12)
     np.testing.assert_allclose(
@@ -105,8 +113,8 @@ print(json.dumps(dict(q=np.asarray(tr.q).tolist(), steps=int(tr.n_steps.sum()),
 
 @pytest.mark.slow  # two walk programs compiled in child processes (~40 s)
 def test_small_loops_walk_equals_the_default_one():
-    """A 1 s pin walk with JAXWALK_SMALL_LOOPS=1 (its step loop compiled as one function) takes the same
-    steps as the default (472) and stays within rounding of it (Gauss-Jordan instead of LAPACK; over 100
+    """A 1 s pin walk with small loops (its step loop compiled as one function) takes the same steps as
+    with JAXWALK_SMALL_LOOPS=0 (472) and stays within rounding of it (Gauss-Jordan instead of LAPACK; over 100
     steps the impacts amplify such differences to ~1e-5, benchmarks/small_loops.py)."""
     import json
     import subprocess
