@@ -69,9 +69,8 @@ SOLVE_RTOL = 1e-12  # Gauss-Jordan with partial pivoting vs LAPACK on well-condi
 def test_gauss_jordan_solve_matches_lapack_pivots_and_batches():
     """jaxwalk._linalg.gauss_jordan_solve against numpy's LAPACK solve: random well-conditioned matrices,
     a zero on the diagonal (needs a row swap), several right-hand sides; a singular matrix gives
-    non-finite entries (callers flag them), not a silent finite answer. The dispatchers take LAPACK
-    for one system and Gauss-Jordan under vmap (no LAPACK call in the program), also when only one
-    argument is batched."""
+    non-finite entries (callers flag them), not a silent finite answer. The dispatchers take Gauss-Jordan
+    under vmap (no LAPACK call in the program), also when only one argument is batched."""
     from jaxwalk import _linalg
 
     gj = jax.jit(_linalg.gauss_jordan_solve)  # op by op, the unrolled elimination took ~40 s
@@ -96,7 +95,10 @@ def test_gauss_jordan_solve_matches_lapack_pivots_and_batches():
     def lapack_calls(f, *args):
         return jax.jit(f).lower(*args).as_text().count("lapack")
 
-    assert lapack_calls(_linalg.solve, A[0], B[0]) > 0 and lapack_calls(_linalg.inverse, A[0]) > 0
+    # one system: Gauss-Jordan with small loops on (jaxwalk's default), LAPACK off (tests/test_xla.py)
+    one = 0 if _linalg._small_loops() else 1
+    assert min(lapack_calls(_linalg.solve, A[0], B[0]), 1) == one
+    assert min(lapack_calls(_linalg.inverse, A[0]), 1) == one
     assert lapack_calls(jax.vmap(_linalg.solve), A, B) == 0
     assert lapack_calls(jax.vmap(_linalg.solve, in_axes=(None, 0)), A[0], B) == 0
     assert lapack_calls(jax.vmap(_linalg.inverse), A) == 0
