@@ -7,8 +7,8 @@ matrix, so under ``vmap`` a batch of B walkers makes B calls, one matrix after t
 elementwise across the batch, and XLA fuses and vectorises it. For a single walker it lets XLA compile
 the adaptive step loop as one function (a loop holding a LAPACK call never is; :mod:`jaxwalk._xla`).
 :func:`solve` and :func:`inverse` take Gauss-Jordan under ``vmap`` (``jax.custom_batching.custom_vmap``),
-and for one system too where ``XLA_FLAGS`` sets a small-loop threshold, as jaxwalk does by default;
-LAPACK otherwise (``JAXWALK_SMALL_LOOPS=0``).
+and for one system too where ``XLA_FLAGS`` sets a small-loop threshold (``JAXWALK_SMALL_LOOPS``);
+LAPACK for one system otherwise (the default).
 They are for matrices whose derivatives are not wanted (the Newton matrix, the error filter): their
 inputs are ``stop_gradient``-ed (``custom_vmap`` has no derivative rules of its own).
 """
@@ -88,16 +88,16 @@ def _inverse_vmap(axis_size, in_batched, a):
 
 def solve(a, b):
     """``x`` with ``a x = b`` (a (n, n), b (n,) or (n, k)), not differentiated: :func:`gauss_jordan_solve`
-    under ``vmap`` and, with small loops on (jaxwalk's default, :mod:`jaxwalk._xla`), for one system;
-    LAPACK for one system with small loops off (``JAXWALK_SMALL_LOOPS=0``)."""
+    under ``vmap`` and, with small loops on (``JAXWALK_SMALL_LOOPS``, :mod:`jaxwalk._xla`), for one
+    system; LAPACK for one system otherwise (the default)."""
     _check(a, b)
     return _solve(jax.lax.stop_gradient(a), jax.lax.stop_gradient(b))
 
 
 def inverse(a):
     """``a^-1`` of an (n, n) matrix, not differentiated (for many solves with one matrix: a product
-    each): :func:`gauss_jordan_solve` of the identity (LAPACK for one matrix with small loops off; see
-    :func:`solve`)."""
+    each): :func:`gauss_jordan_solve` of the identity under ``vmap`` or with small loops on, LAPACK for
+    one matrix otherwise (see :func:`solve`)."""
     if a.ndim != 2 or a.shape[0] != a.shape[1]:
         raise ValueError(f"inverse: need an (n, n) matrix, got shape {a.shape}")
     return _inverse(jax.lax.stop_gradient(a))

@@ -39,23 +39,23 @@ batch of 40 (the Fig. 8 batch) over 1 s in 0.652 s against 0.656-0.684 s. Single
 reported YNNPACK fusions miscompiling large float64 batches in jaxlib 0.11 and turned them off the same
 way.)
 
-**Small loops as one function, LLVM at -O1** (``--xla_backend_extra_options=
-xla_cpu_small_while_loop_byte_threshold=1048576``, ``--xla_backend_optimization_level=1``;
-``JAXWALK_SMALL_LOOPS=0`` turns the first off, ``JAXWALK_SMALL_LOOPS=N`` sets another byte threshold).
-XLA:CPU runs a program as a sequence of thunks, one per kernel, and a single walker's kernels are tiny:
-under ``perf`` a single pin walk spent 44 % of its time in XLA's thunk executor, 11 % in malloc / free
-and 31 % in the compiled kernels (151 kernels per step body, 46 per Newton iteration;
-``benchmarks/kernels.py --perf``). XLA compiles a while loop whose body accesses fewer bytes than the
-threshold (default 1024), and holds no custom call, into one function instead; jaxwalk raises the
-threshold to :data:`SMALL_LOOP_BYTES` and solves a single walker's linear systems by Gauss-Jordan
-elimination instead of LAPACK (:mod:`jaxwalk._linalg`), so that its adaptive step loop qualifies. That
-one function compiles 1.4-1.5x longer at LLVM's default -O3 and about as long as before at -O1, which
-also compiles every other program faster. ``benchmarks/small_loops.py`` (four variants in fresh
-processes, one run, quiet): the 100-step walk pin 1.56 -> 0.45 s, four-bar 2.62 -> 1.02 s, cold compile
-7.2 -> 7.8 s / 10.3 -> 11.5 s; a vmapped batch of 20 over 3 s compiles in 0.74x / 0.85x the time and
-runs in 0.84x / 1.00x; steps and results as before to rounding (end states of 100 steps 2e-5 apart,
-as any change of rounding gives after 100 impacts; 1 s walks 2.4e-14). -O1 alone: compiles 0.83-0.94x,
-runs 0.85-0.99x.
+**Small loops as one function, LLVM at -O1** (opt-in: ``JAXWALK_SMALL_LOOPS=1``, or a byte threshold
+such as ``JAXWALK_SMALL_LOOPS=262144``; adds ``--xla_backend_extra_options=
+xla_cpu_small_while_loop_byte_threshold=N`` and ``--xla_backend_optimization_level=1``). XLA:CPU runs a
+program as a sequence of thunks, one per kernel, and a single walker's kernels are tiny: under ``perf``
+a single pin walk spent 44 % of its time in XLA's thunk executor, 11 % in malloc / free and 31 % in the
+compiled kernels (151 kernels per step body, 46 per Newton iteration; ``benchmarks/kernels.py --perf``).
+XLA compiles a while loop whose body accesses fewer bytes than the threshold (default 1024), and holds
+no custom call, into one function instead; the option raises the threshold (:data:`SMALL_LOOP_BYTES`
+for ``1``) and solves a single walker's linear systems by Gauss-Jordan elimination instead of LAPACK
+(:mod:`jaxwalk._linalg`), so that its adaptive step loop qualifies. That one function compiles 1.4-1.7x
+longer at LLVM's default -O3, less at -O1. ``benchmarks/small_loops.py`` (fresh processes, one run,
+quiet): the 100-step walk pin 1.56 -> 0.45 s, four-bar 2.62 -> 1.02 s, cold compile 7.2 -> 7.8 s /
+10.3 -> 11.5 s; a vmapped batch of 20 over 3 s compiles in 0.74x / 0.85x the time and runs in 0.84x /
+1.00x. ``benchmarks/step_cost.py --quick --against 63ced32`` (one run, side by side): 26 against 109 us
+per pin step, 62 against 102 us per four-bar step, but compiles 1.30-1.35x longer and the field under
+``vmap`` 1.24-1.37x slower (-O1 vectorises less). Off by default: it pays for long single walks from one
+compiled program, not for one short walk or for batches.
 
 Each is left alone when the user set it (``XLA_FLAGS`` names the flag, ``PJRT_NPROC`` is set), and
 all when ``JAXWALK_KEEP_XLA_FLAGS`` is set.
@@ -71,35 +71,31 @@ import warnings
 
 #: the XLA flags jaxwalk sets (each unless ``XLA_FLAGS`` already names it); :data:`FLAG` is the one
 #: large four-bar programs need to compile at all
-FLAGS = (
-    "--xla_cpu_use_fusion_emitters=false",
-    "--xla_cpu_experimental_ynn_fusion_type=",
-    "--xla_backend_optimization_level=1",
-)
+FLAGS = ("--xla_cpu_use_fusion_emitters=false", "--xla_cpu_experimental_ynn_fusion_type=")
+#: what ``JAXWALK_SMALL_LOOPS`` adds besides the threshold
+SMALL_LOOP_FLAGS = ("--xla_backend_optimization_level=1",)
 FLAG = FLAGS[0]
 #: XLA:CPU's threads per device (its intra-op pool), read from ``PJRT_NPROC`` when the backend starts
 THREADS = "1"
 
 
-#: the while-loop byte threshold jaxwalk sets (1 MiB: a single walker's step loop qualifies; with 64 KiB
-#: or 256 KiB only parts of it did, and walks ran 1.3-3x slower; see :func:`small_loops`)
+#: the while-loop byte threshold ``JAXWALK_SMALL_LOOPS=1`` sets (1 MiB: a single walker's step loop
+#: qualifies; with 64 KiB or 256 KiB only parts of it did, and walks ran 1.3-3x slower)
 SMALL_LOOP_BYTES = 1 << 20
 _SMALL_LOOPS = "xla_cpu_small_while_loop_byte_threshold"
 
 
 def small_loops(environ=None) -> int:
-    """The small-loop byte threshold: :data:`SMALL_LOOP_BYTES` unless ``JAXWALK_SMALL_LOOPS`` says
-    otherwise (``0``: off, XLA's default; ``1``: the default; another integer: that threshold).
+    """The small-loop byte threshold ``JAXWALK_SMALL_LOOPS`` asks for: 0 (off, the default) when unset
+    or ``0``; :data:`SMALL_LOOP_BYTES` for ``1``; another integer: that threshold.
 
     Raises:
         ValueError: the variable is set to something other than a non-negative integer.
     """
     environ = os.environ if environ is None else environ
     raw = environ.get("JAXWALK_SMALL_LOOPS", "").strip()
-    if raw == "0":
+    if raw in ("", "0"):
         return 0
-    if raw == "":
-        return SMALL_LOOP_BYTES
     if not raw.isdigit():
         raise ValueError(f"JAXWALK_SMALL_LOOPS must be 1 or a byte threshold (an integer), got {raw!r}")
     return SMALL_LOOP_BYTES if raw == "1" else int(raw)
@@ -131,8 +127,10 @@ def configure(environ=None) -> bool:
     flags = environ.get("XLA_FLAGS", "")
     added = [f for f in FLAGS if _name(f) not in flags]
     threshold = small_loops(environ)
-    if threshold and "xla_backend_extra_options" not in flags:
-        added.append(f"--xla_backend_extra_options={_SMALL_LOOPS}={threshold}")
+    if threshold:
+        added += [f for f in SMALL_LOOP_FLAGS if _name(f) not in flags]
+        if "xla_backend_extra_options" not in flags:
+            added.append(f"--xla_backend_extra_options={_SMALL_LOOPS}={threshold}")
     if not added:
         return False
     environ["XLA_FLAGS"] = " ".join([flags, *added]).strip()

@@ -53,7 +53,7 @@ def test_device_order_deals_neighbours_to_different_devices_and_pads_with_the_la
         device_order(0, 2)
 
 
-BATCH_ATOL = 1e-11  # [rad, m]: ten times the difference measured with small loops off (the docstring)
+BATCH_ATOL = 1e-11  # [rad, m]: ten times the measured difference (see the test's docstring)
 SLOPES = (-1.0, -0.6, -0.8)  # three members: on two devices one is a padding copy
 # the quick reproduction's protocol (3 slopes, 10 steps, the pin walker on one device in a test process):
 # the in-process walks share that compiled program (tests/test_reproduce.py), whichever runs first
@@ -102,11 +102,11 @@ def _protocol_inputs():
 
 def test_walk_slopes_members_equal_single_walks_on_one_device_and_split_over_two(tmp_path):
     """The batch over slopes (vmap, the default) runs each member as its own walk with its own step
-    sizes: its states equal a single call's (measured bit for bit: both solve their Newton systems by
-    Gauss-Jordan; with JAXWALK_SMALL_LOOPS=0 a single walk solves them by LAPACK, and the two were
-    1.1e-12 apart after 10 steps, the last bits grown at the impacts), on one device and split over two
-    forced host devices (a subprocess: XLA_FLAGS must be set before jax starts), where the members are
-    dealt out and padded."""
+    sizes: its states equal a single call's to rounding (the batch solves its Newton systems by
+    Gauss-Jordan, a single walk by LAPACK: measured 1.1e-12 apart after 10 steps, the last bits grown at
+    the impacts; bit for bit with JAXWALK_SMALL_LOOPS, when both use Gauss-Jordan), on one device and
+    split over two forced host devices (a subprocess: XLA_FLAGS must be set before jax starts), where
+    the members are dealt out and padded."""
     import jax.numpy as jnp
     import numpy as np
 

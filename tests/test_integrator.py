@@ -95,7 +95,7 @@ def test_gauss_jordan_solve_matches_lapack_pivots_and_batches():
     def lapack_calls(f, *args):
         return jax.jit(f).lower(*args).as_text().count("lapack")
 
-    # one system: Gauss-Jordan with small loops on (jaxwalk's default), LAPACK off (tests/test_xla.py)
+    # one system: LAPACK (the default), Gauss-Jordan with JAXWALK_SMALL_LOOPS (tests/test_xla.py)
     one = 0 if _linalg._small_loops() else 1
     assert min(lapack_calls(_linalg.solve, A[0], B[0]), 1) == one
     assert min(lapack_calls(_linalg.inverse, A[0]), 1) == one

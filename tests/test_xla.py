@@ -6,7 +6,7 @@ import pytest
 
 from jaxwalk import _xla
 
-SMALL_LOOPS_ATOL = 1e-11  # [rad, m]: 1 s walks, LAPACK against Gauss-Jordan, measured 2.4e-14 apart
+SMALL_LOOPS_ATOL = 1e-11  # [rad, m]: 1 s walks, default against JAXWALK_SMALL_LOOPS=1, measured 7.5e-15 apart
 
 
 SMALL = f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={1 << 20}"
@@ -15,29 +15,21 @@ SMALL = f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={1
 def test_flag_is_added_to_existing_flags():
     env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
     assert _xla.configure(env)
-    assert env["XLA_FLAGS"] == " ".join(["--xla_force_host_platform_device_count=2", *_xla.FLAGS, SMALL])
+    assert env["XLA_FLAGS"] == "--xla_force_host_platform_device_count=2 " + " ".join(_xla.FLAGS)
     assert not _xla.configure(env)  # idempotent
-    for flag in (*_xla.FLAGS, SMALL):
-        assert env["XLA_FLAGS"].count(flag.split("=")[0]) == 1, flag
-    assert _xla.small_loops_active(env)
+    assert env["XLA_FLAGS"].count("xla_cpu_use_fusion_emitters") == 1
+    assert env["XLA_FLAGS"].count("xla_cpu_experimental_ynn_fusion_type") == 1
+    assert not _xla.small_loops_active(env)  # small loops are opt-in
 
 
 def test_user_choice_and_opt_out_are_respected():
-    env = {"XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"}  # one chosen: kept, the others added
+    env = {"XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"}  # one chosen: kept, the other added
     assert _xla.configure(env)
-    assert env["XLA_FLAGS"] == " ".join(["--xla_cpu_use_fusion_emitters=true", *_xla.FLAGS[1:], SMALL])
-    mine = " ".join(
-        [
-            "--xla_cpu_use_fusion_emitters=true",
-            "--xla_cpu_experimental_ynn_fusion_type=ynn_fusion_elementwise",
-            "--xla_backend_optimization_level=3",
-            "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=0",
-        ]
-    )
-    env = {"XLA_FLAGS": mine}
-    assert not _xla.configure(env) and env["XLA_FLAGS"] == mine
-    assert not _xla.small_loops_active(env)
-    env = {"JAXWALK_KEEP_XLA_FLAGS": "1"}
+    assert env["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true --xla_cpu_experimental_ynn_fusion_type="
+    both = "--xla_cpu_use_fusion_emitters=true --xla_cpu_experimental_ynn_fusion_type=ynn_fusion_elementwise"
+    env = {"XLA_FLAGS": both}
+    assert not _xla.configure(env) and env["XLA_FLAGS"] == both
+    env = {"JAXWALK_KEEP_XLA_FLAGS": "1", "JAXWALK_SMALL_LOOPS": "1"}
     assert not _xla.configure(env) and "XLA_FLAGS" not in env and "PJRT_NPROC" not in env
     assert not _xla.small_loops_active(env)
 
@@ -58,23 +50,26 @@ def test_this_process_runs_with_the_flag():
     assert os.environ.get("PJRT_NPROC") or os.environ.get("JAXWALK_KEEP_XLA_FLAGS")
 
 
-def test_small_loops_are_on_unless_turned_off_and_a_bad_value_is_named():
-    assert _xla.small_loops({}) == _xla.SMALL_LOOP_BYTES == _xla.small_loops({"JAXWALK_SMALL_LOOPS": "1"})
-    assert _xla.small_loops({"JAXWALK_SMALL_LOOPS": "0"}) == 0
+def test_small_loops_are_opt_in_and_a_bad_value_is_named():
+    assert _xla.small_loops({}) == 0 == _xla.small_loops({"JAXWALK_SMALL_LOOPS": "0"})
+    assert _xla.small_loops({"JAXWALK_SMALL_LOOPS": "1"}) == _xla.SMALL_LOOP_BYTES
     assert _xla.small_loops({"JAXWALK_SMALL_LOOPS": "262144"}) == 262144
     with pytest.raises(ValueError, match="JAXWALK_SMALL_LOOPS must be"):
         _xla.small_loops({"JAXWALK_SMALL_LOOPS": "yes"})
-    env = {"JAXWALK_SMALL_LOOPS": "0"}
+    env = {"JAXWALK_SMALL_LOOPS": "1"}
     _xla.configure(env)
-    assert "xla_backend_extra_options" not in env["XLA_FLAGS"] and not _xla.small_loops_active(env)
-    env = {"JAXWALK_SMALL_LOOPS": "262144"}
+    assert env["XLA_FLAGS"] == " ".join([*_xla.FLAGS, *_xla.SMALL_LOOP_FLAGS, SMALL])
+    assert _xla.small_loops_active(env)
+    mine = f"--xla_backend_optimization_level=3 {SMALL.replace(str(1 << 20), '0')}"
+    env = {"JAXWALK_SMALL_LOOPS": "1", "XLA_FLAGS": mine}  # the user's settings win
     _xla.configure(env)
-    assert "xla_cpu_small_while_loop_byte_threshold=262144" in env["XLA_FLAGS"]
+    assert env["XLA_FLAGS"] == " ".join([mine, *_xla.FLAGS]) and not _xla.small_loops_active(env)
 
 
 def test_small_loops_take_gauss_jordan_for_one_walker(monkeypatch):
     """With small loops on a single walker's solves are Gauss-Jordan (no LAPACK call, which would keep
-    XLA from compiling the step loop as one function), with them off LAPACK; the same answers."""
+    XLA from compiling the step loop as one function), with them off (the default) LAPACK; the same
+    answers."""
     import jax
     import numpy as np
 
@@ -113,9 +108,9 @@ print(json.dumps(dict(q=np.asarray(tr.q).tolist(), steps=int(tr.n_steps.sum()),
 
 @pytest.mark.slow  # two walk programs compiled in child processes (~40 s)
 def test_small_loops_walk_equals_the_default_one():
-    """A 1 s pin walk with small loops (its step loop compiled as one function) takes the same steps as
-    with JAXWALK_SMALL_LOOPS=0 (472) and stays within rounding of it (Gauss-Jordan instead of LAPACK; over 100
-    steps the impacts amplify such differences to ~1e-5, benchmarks/small_loops.py)."""
+    """A 1 s pin walk with JAXWALK_SMALL_LOOPS=1 (its step loop compiled as one function, LLVM at -O1)
+    takes the same steps as the default one (472) and stays within rounding of it (Gauss-Jordan instead
+    of LAPACK; over 100 steps the impacts amplify such differences to ~1e-5, benchmarks/small_loops.py)."""
     import json
     import subprocess
     import sys
