@@ -106,7 +106,7 @@ def small_loops_active(environ=None) -> bool:
     traces a program, to choose its linear solves: :mod:`jaxwalk._linalg`)."""
     environ = os.environ if environ is None else environ
     for part in environ.get("XLA_FLAGS", "").replace(",", " ").split():
-        if part.startswith(_SMALL_LOOPS + "=") or f"{_SMALL_LOOPS}=" in part:
+        if f"{_SMALL_LOOPS}=" in part:
             value = part.split(f"{_SMALL_LOOPS}=", 1)[1]
             return value.isdigit() and int(value) > 0
     return False
