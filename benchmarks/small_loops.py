@@ -2,8 +2,8 @@
 
 Each variant runs in its own child process (XLA reads ``XLA_FLAGS`` once, when its backend starts; no
 persistent compilation cache): the default; ``--xla_backend_optimization_level=1`` (LLVM -O1 instead
-of -O3) alone; ``JAXWALK_SMALL_LOOPS=1`` alone; both. On the default walkers at -1 deg from
-``initial_state``:
+of -O3) alone; the small-loop threshold at LLVM -O3; ``JAXWALK_SMALL_LOOPS=1`` as it is (the threshold
+and -O1). On the default walkers at -1 deg from ``initial_state``:
 
 * **walk**: one ``simulate_adaptive`` walk of ``--seconds`` (75 s: the paper's 100 steps) sampled every
   10 ms: cold compile, then the median of ``--repeats`` runs, the steps taken, the end state;
@@ -66,12 +66,12 @@ print("RESULT " + json.dumps(out))
 """
 
 
-#: (label, JAXWALK_SMALL_LOOPS, extra XLA_FLAGS)
+#: (label, JAXWALK_SMALL_LOOPS, extra XLA_FLAGS): the option sets -O1 itself; a user's level wins
 VARIANTS = (
     ("default", "", ""),
     ("-O1", "", "--xla_backend_optimization_level=1"),
+    ("small, -O3", "1", "--xla_backend_optimization_level=3"),
     ("small loops", "1", ""),
-    ("small + -O1", "1", "--xla_backend_optimization_level=1"),
 )
 
 
