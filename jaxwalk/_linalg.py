@@ -20,6 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.custom_batching import custom_vmap
 
+from jaxwalk._xla import small_loops_active as _small_loops  # read when a program is traced
+
 
 def gauss_jordan_solve(a, b):
     """``x`` with ``a x = b``: Gauss-Jordan elimination with partial pivoting, in array operations.
@@ -50,13 +52,6 @@ def gauss_jordan_solve(a, b):
     return m[:, 0] if vec else m
 
 
-def _small_loops() -> bool:
-    """Whether XLA compiles small loops as one function in this process (read when a program is traced)."""
-    from jaxwalk._xla import small_loops_active
-
-    return small_loops_active()
-
-
 @custom_vmap
 def _solve(a, b):
     return gauss_jordan_solve(a, b) if _small_loops() else jnp.linalg.solve(a, b)
@@ -72,18 +67,20 @@ def _solve_vmap(axis_size, in_batched, a, b):
     return jax.vmap(gauss_jordan_solve)(a, b), True
 
 
+def _gauss_jordan_inverse(a):
+    return gauss_jordan_solve(a, jnp.eye(a.shape[-1], dtype=a.dtype))
+
+
 @custom_vmap
 def _inverse(a):
-    if _small_loops():
-        return gauss_jordan_solve(a, jnp.eye(a.shape[-1], dtype=a.dtype))
-    return jnp.linalg.inv(a)
+    return _gauss_jordan_inverse(a) if _small_loops() else jnp.linalg.inv(a)
 
 
 @_inverse.def_vmap
 def _inverse_vmap(axis_size, in_batched, a):
     if not in_batched[0]:
         return _inverse(a), False
-    return jax.vmap(lambda m: gauss_jordan_solve(m, jnp.eye(m.shape[-1], dtype=m.dtype)))(a), True
+    return jax.vmap(_gauss_jordan_inverse)(a), True
 
 
 def solve(a, b):

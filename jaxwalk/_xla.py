@@ -105,9 +105,10 @@ def small_loops_active(environ=None) -> bool:
     """Whether ``XLA_FLAGS`` sets a positive small-loop threshold (what XLA will do; read when jaxwalk
     traces a program, to choose its linear solves: :mod:`jaxwalk._linalg`)."""
     environ = os.environ if environ is None else environ
+    key = f"{_SMALL_LOOPS}="
     for part in environ.get("XLA_FLAGS", "").replace(",", " ").split():
-        if f"{_SMALL_LOOPS}=" in part:
-            value = part.split(f"{_SMALL_LOOPS}=", 1)[1]
+        if key in part:
+            value = part.split(key, 1)[1]
             return value.isdigit() and int(value) > 0
     return False
 

@@ -7,9 +7,8 @@ import pytest
 from jaxwalk import _xla
 
 SMALL_LOOPS_ATOL = 1e-11  # [rad, m]: 1 s walks, default against JAXWALK_SMALL_LOOPS=1, measured 7.5e-15 apart
-
-
-SMALL = f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={1 << 20}"
+SMALL = f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={_xla.SMALL_LOOP_BYTES}"
+SMALL_OFF = SMALL.replace(str(_xla.SMALL_LOOP_BYTES), "0")
 
 
 def test_flag_is_added_to_existing_flags():
@@ -60,7 +59,7 @@ def test_small_loops_are_opt_in_and_a_bad_value_is_named():
     _xla.configure(env)
     assert env["XLA_FLAGS"] == " ".join([*_xla.FLAGS, *_xla.SMALL_LOOP_FLAGS, SMALL])
     assert _xla.small_loops_active(env)
-    mine = f"--xla_backend_optimization_level=3 {SMALL.replace(str(1 << 20), '0')}"
+    mine = f"--xla_backend_optimization_level=3 {SMALL_OFF}"
     env = {"JAXWALK_SMALL_LOOPS": "1", "XLA_FLAGS": mine}  # the user's settings win
     _xla.configure(env)
     assert env["XLA_FLAGS"] == " ".join([mine, *_xla.FLAGS]) and not _xla.small_loops_active(env)
@@ -81,7 +80,7 @@ def test_small_loops_take_gauss_jordan_for_one_walker(monkeypatch):
     def lapack(f, *x):  # a new function each time: jit's trace cache must not answer
         return jax.jit(lambda *y: f(*y)).lower(*x).as_text().count("lapack")
 
-    monkeypatch.setenv("XLA_FLAGS", SMALL.replace(str(1 << 20), "0"))  # off (read when tracing)
+    monkeypatch.setenv("XLA_FLAGS", SMALL_OFF)  # off (read when tracing)
     assert lapack(_linalg.solve, a, b) > 0 and lapack(_linalg.inverse, a) > 0
     monkeypatch.setenv("XLA_FLAGS", SMALL)
     assert lapack(_linalg.solve, a, b) == 0 and lapack(_linalg.inverse, a) == 0
