@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -117,6 +118,8 @@ def contact_psis(q, p: WalkerParams, knee: str):
     return jnp.stack([feet.contact_psi(l1.theta_t, p), feet.contact_psi(l2.theta_t, p)])
 
 
+# jitted (not inlined) for the trace cache, as walker._field: the step map evaluates it at several sites
+@functools.partial(jax.jit, static_argnames="knee")
 def lowest_points(q, p: WalkerParams, knee: str):
     """World positions of both feet's lowest points, shape (2, 2) [m]."""
     return foot_points(q, contact_psis(q, p, knee), p, knee)

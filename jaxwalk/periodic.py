@@ -5,9 +5,10 @@ by :func:`jaxwalk.limit_cycle.find_fixed_point`; gradients with respect to any p
 implicit function theorem). :func:`solve` is its jitted, cached host-side front end, and
 :func:`section_guess` finds a starting guess by walking from :func:`jaxwalk.initial.initial_state`.
 
-Cost on the 2-core CPU (measured, default dt = 1e-4): one step map 0.6 s (pin) / 3 s (four-bar); one
-map Jacobian (10 forward tangents) 2 s / ~15 s; compiling the solver 1.5 min (pin) / several minutes
-(four-bar; the persistent compilation cache keeps it across runs).
+Cost on the 2-core CPU (``benchmarks/periodic_compile.py``, the default walkers at -1 deg): a solve
+from the guess 1.5 s (pin) / 2.3 s (four-bar) once compiled; tracing, lowering and compiling the solver
+45 s / 71 s (the persistent compilation cache keeps XLA's part, 33 s / 54 s of it, across runs; the
+trace, 11 s / 15 s, is paid in every process).
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ report row is produced, at reduced resolution):
 2. Walks of both walkers at -1 deg from the initial state, 10 s [4 s] (13 [5] steps), output every
    5 ms: Figs. 5-6, and the Fig. 7 descriptors averaged over the last 4 [2] complete steps.
 3. Periodic gaits of both walkers at -1 deg (Newton on the step map), Floquet multipliers and the energy
-   identity [skipped: the four-bar solver alone compiles for several minutes].
+   identity [skipped: the two solvers trace and compile for ~2 min].
 4. Fig. 8: slope continuation of the periodic gaits in 0.05 deg steps from -1 to -0.2 deg (full run:
    17 slopes; on the 0.2 deg grid of earlier runs the four-bar gait looked lost by -0.2 deg while it
    is followed, stable, to -0.30 deg) and the paper's protocol, steps walked out of 100 [10] on each

@@ -26,6 +26,8 @@ Kneecap and ground forces are those of :mod:`jaxwalk.contact`; the Newton matrix
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -99,6 +101,11 @@ def _solve_blocks(m_total, C, A, r_hip, r_ang):
     return x_hip, x_ang
 
 
+# a (non-inlined) jit so that the field is traced once per configuration and its JVP and batched
+# forms are cached (JAX caches a jitted function's jaxpr and its transformations): a step traces it at
+# a dozen sites. XLA inlines the call, so the compiled programs keep their kernels; the periodic-gait
+# solver's trace took half the time with it (benchmarks/README.md, "Periodic-gait solver compile").
+@functools.partial(jax.jit, static_argnames=("config", "with_jacobian"))
 def _field(q, qd, p: WalkerParams, config: WalkerConfig, with_jacobian: bool):
     """Accelerations, force aux and (optionally) the stiff Jacobian, from one pass over both legs."""
     knee = config.knee
