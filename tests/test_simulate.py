@@ -37,7 +37,7 @@ def test_fall_is_flagged_and_state_stays_finite():
         assert np.all(np.isfinite(np.asarray(leaf)))
 
 
-@pytest.mark.slow  # reverse mode through the four-bar fixed-step scan: 3-8 min of compilation on 2 cores
+@pytest.mark.slow  # reverse mode through the four-bar fixed-step scan: 62 s (79 s at c303c4d) on 2 cores
 def test_gradient_of_rollout_matches_finite_differences_across_phi_zero():
     """d x_hip(T) / d (b1..b4, slope, k_knee) for the 4B walker over 20 ms; the trailing knee's phi
     starts at -0.0118 and crosses 0 as it flexes. On the push-only kneecap: with the paper's law the
