@@ -2,9 +2,11 @@
 
 What is measured, per knee (pin, four-bar), the default walker at -1 deg from ``initial_state``:
 
-* **Per evaluation** of ``walker.acceleration`` and ``walker.stiff_jacobian``: XLA's flop count of the
-  compiled function (``jax.jit(f).lower(...).compile().cost_analysis()``) and its time inside a
-  ``lax.fori_loop`` of ``--evals`` evaluations (no dispatch; each iteration feeds 1e-12 of its output back
+* **Per evaluation** of ``walker.acceleration`` and ``walker.stiff_jacobian``, as the simulations
+  evaluate them (the parameters an argument, the four-bar's knee series attached once, as
+  ``simulate``'s entry does): XLA's flop count of the compiled function
+  (``jax.jit(f).lower(...).compile().cost_analysis()``) and its time inside a ``lax.fori_loop`` of
+  ``--evals`` evaluations (no dispatch; each iteration feeds 1e-12 of its output back
   into the state so XLA cannot hoist it), single and ``vmap``-ed over ``--batch`` walkers (per walker).
   The GFLOP/s column is flops / time.
 * **A 100-step walk**: ``simulate_adaptive`` over ``--walk-seconds`` (75 s: 100 steps of the ~0.74 s
@@ -62,23 +64,23 @@ def _flops(jax, f, *args) -> float:
     return float(cost.get("flops", float("nan")))
 
 
-def _loop_time(jax, f, q, qd, n: int, repeats: int = 5) -> float:
-    """Seconds per evaluation of ``f(q, qd) -> (out6, ...)`` inside a fori_loop of n evaluations."""
+def _loop_time(jax, f, q, qd, p, n: int, repeats: int = 5) -> float:
+    """Seconds per evaluation of ``f(q, qd, p) -> (out6, ...)`` inside a fori_loop of n evaluations."""
 
-    def run(q, qd):
+    def run(q, qd, p):
         def body(_, c):
-            a = f(c[0], c[1])
+            a = f(c[0], c[1], p)
             fb = 1e-12 * a.reshape(c[1].shape[:-1] + (-1,))[..., :6]  # q and qd both change: no hoisting
             return c[0] + fb, c[1] + fb
 
         return jax.lax.fori_loop(0, n, body, (q, qd))
 
     g = jax.jit(run)
-    jax.block_until_ready(g(q, qd))
+    jax.block_until_ready(g(q, qd, p))
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        jax.block_until_ready(g(q, qd))
+        jax.block_until_ready(g(q, qd, p))
         times.append(time.perf_counter() - t0)
     return sorted(times)[len(times) // 2] / n
 
@@ -110,6 +112,7 @@ def measure(args) -> dict:
     import numpy as np
 
     from jaxwalk import walker
+    from jaxwalk.fourbar import with_knee_series
     from jaxwalk.initial import initial_state
     from jaxwalk.params import WalkerConfig
     from jaxwalk.presets import default_params
@@ -122,17 +125,22 @@ def measure(args) -> dict:
         cfg = WalkerConfig(knee=knee)
         s0 = initial_state(p, knee)
         q, qd = s0.q, s0.qd
-        acc = lambda q, qd: walker.acceleration(q, qd, p, cfg)[0]  # noqa: E731, B023
-        sj = lambda q, qd: jnp.concatenate(walker.stiff_jacobian(q, qd, p, cfg), axis=1)  # noqa: E731, B023
+        # the field as the simulations evaluate it: the parameters an argument, the four-bar's knee
+        # series attached once (simulate's entry does the same), not recomputed per evaluation
+        pf = with_knee_series(p) if knee == "fourbar" else p
+        acc = lambda q, qd, p: walker.acceleration(q, qd, p, cfg)[0]  # noqa: E731, B023
+        sj = lambda q, qd, p: jnp.concatenate(walker.stiff_jacobian(q, qd, p, cfg), axis=1)  # noqa: E731, B023
         rng = np.random.default_rng(0)
         qb = q + 1e-3 * jnp.asarray(rng.normal(size=(args.batch, 6)))
         qdb = jnp.broadcast_to(qd, (args.batch, 6))
         r = {}
         for name, f in (("acceleration", acc), ("stiff_jacobian", sj)):
             r[name] = dict(
-                flops=_flops(jax, f, q, qd),
-                single_s=_loop_time(jax, f, q, qd, args.evals),
-                batched_s=_loop_time(jax, jax.vmap(f), qb, qdb, max(args.evals // args.batch, 20))
+                flops=_flops(jax, f, q, qd, pf),
+                single_s=_loop_time(jax, f, q, qd, pf, args.evals),
+                batched_s=_loop_time(
+                    jax, jax.vmap(f, in_axes=(0, 0, None)), qb, qdb, pf, max(args.evals // args.batch, 20)
+                )
                 / args.batch,
             )
         n_out = int(round(args.walk_seconds / OUT_DT))

@@ -28,12 +28,14 @@ is the JK tibia, so at phi = 0 the two legs are identical. :func:`leg_lengths_4b
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.custom_batching import custom_vmap
+from jax.custom_derivatives import SymbolicZero
 
 from jaxwalk._trig import sincos
 from jaxwalk.params import WalkerParams
@@ -334,24 +336,67 @@ def knee_curve_levels(phi, levels):
     return out.reshape(out.shape[:-1] + (SERIES_LEVELS, 3))
 
 
-def _knee_curve_jet(phi, levels):
-    """:func:`knee_curve` whose phi-derivatives come from the derivative series, not from autodiff.
+def knee_lookup(phi, levels):
+    """What evaluating the levels at ``phi0 = stop_gradient(phi)`` needs: ``(phi0, basis, rows)``.
 
-    The series and its derivative levels are evaluated once, at ``phi0 = stop_gradient(phi)``, and
-    combined as the Taylor polynomial ``sum_l g_l(phi0) (phi - phi0)^l / l!``: its value is ``g_0`` and
-    its derivatives in ``phi`` at ``phi0`` are exactly ``g_1 .. g_4``, so every level of autodiff
-    (mass matrix, convective terms, Newton and implicit-gradient Jacobians) costs a few multiply-adds
-    instead of differentiating the 64-term series again. Derivatives in the coefficients (the links
-    b1..b4) pass through the levels. Derivatives of order > SERIES_LEVELS - 1 in phi are zero.
+    ``basis`` (..., n) are the Chebyshev polynomials at phi0 and ``rows`` (..., n, 3 SERIES_LEVELS) the
+    coefficients they multiply (the piece holding phi0 of :func:`knee_series_table`, or the whole
+    range's :func:`knee_series_levels`), so that level ``l`` is ``basis @ rows[..., 3 l : 3 l + 3]``.
+    Computed once per angle and shared by every derivative taken there (:func:`knee_curve_jet`).
     """
-    phi = jnp.asarray(phi)
-    phi0 = jax.lax.stop_gradient(phi)
-    d = (phi - phi0)[..., None]
-    g = knee_curve_levels(phi0, levels)
-    out = g[..., -1, :]
-    for k in range(SERIES_LEVELS - 1, 0, -1):
-        out = g[..., k - 1, :] + d / k * out
-    return out
+    phi0 = jax.lax.stop_gradient(jnp.asarray(phi))
+    if levels.ndim == 2:
+        return phi0, _series_basis(phi0), levels
+    x = (_series_argument(phi0) + 1.0) * (0.5 * KNEE_PIECES)
+    j = jnp.clip(jnp.floor(x), 0, KNEE_PIECES - 1).astype(jnp.int32)
+    u = jnp.clip(2.0 * (x - j) - 1.0, -1.0, 1.0)
+    return phi0, _local_basis(u), levels[j]
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _jet_level(level, d, basis, rows):
+    """Level ``level`` of the knee curve at ``phi0 + d``, for ``d = phi - phi0`` whose value is zero.
+
+    The value is the level at phi0 (``d`` only carries derivatives); its derivative in ``d`` is the
+    next level (zero past the last), and in ``rows`` (the links' derivatives) the same product, so
+    every order of autodiff costs one product per level it reaches and one multiply per tangent."""
+    del d
+    sl = rows[..., 3 * level : 3 * level + 3]
+    return jnp.sum(basis[..., :, None] * sl, axis=-2)
+
+
+def _jet_level_jvp(level, primals, tangents):
+    d, basis, rows = primals
+    dd, _, drows = tangents  # basis is a function of phi0 = stop_gradient(phi): its tangent is zero
+    out = _jet_level(level, d, basis, rows)
+    tan = jnp.zeros_like(out)
+    if type(drows) is not SymbolicZero:
+        tan = tan + jnp.sum(basis[..., :, None] * drows[..., 3 * level : 3 * level + 3], axis=-2)
+    if type(dd) is not SymbolicZero and level + 1 < SERIES_LEVELS:
+        tan = tan + _jet_level(level + 1, d, basis, rows) * jnp.asarray(dd)[..., None]
+    return out, tan
+
+
+_jet_level.defjvp(_jet_level_jvp, symbolic_zeros=True)
+
+
+def knee_curve_jet(phi, lookup):
+    """:func:`knee_curve` at ``phi`` from a :func:`knee_lookup` taken at ``phi``'s value.
+
+    Its value is level 0 at phi0 and its phi-derivatives of every order are the next levels exactly
+    (zero past SERIES_LEVELS - 1), while each costs one (n x 3) product and a multiply per tangent:
+    no level of autodiff (mass matrix, convective terms, Newton and implicit-gradient Jacobians)
+    differentiates the series. Derivatives in the links b1..b4 pass through the coefficients.
+    ``phi`` must have the value the lookup was taken at (callers take both from the same angle).
+    """
+    phi0, basis, rows = lookup
+    return _jet_level(0, jnp.asarray(phi) - phi0, basis, rows)
+
+
+def _knee_curve_jet(phi, levels):
+    """:func:`knee_curve` whose phi-derivatives come from the derivative series, not from autodiff
+    (:func:`knee_curve_jet` with the lookup taken at ``phi``)."""
+    return knee_curve_jet(phi, knee_lookup(phi, levels))
 
 
 def knee_curve_series(phi, coeffs):
@@ -402,7 +447,14 @@ def with_knee_series(p: WalkerParams) -> SeriesParams:
     return SeriesParams(**{n: getattr(base, n) for n in names}, knee_coeffs=table)
 
 
-def knee_map(theta_f, theta_k, p: WalkerParams, knee: str, exact: bool = False):
+def series_of(p: WalkerParams):
+    """The knee series a simulation evaluates: ``p``'s attached pieces (:func:`with_knee_series`), or
+    the whole range's levels computed from ``p`` where none are attached."""
+    coeffs = getattr(p, "knee_coeffs", None)
+    return knee_series_levels(p) if coeffs is None else coeffs
+
+
+def knee_map(theta_f, theta_k, p: WalkerParams, knee: str, exact: bool = False, lookup=None):
     """Tibia angle and knee offset for either knee, the single interface downstream code uses.
 
     Args:
@@ -413,6 +465,8 @@ def knee_map(theta_f, theta_k, p: WalkerParams, knee: str, exact: bool = False):
         exact: static; four-bar only: evaluate the linkage itself instead of its Chebyshev series
             (:func:`knee_series`, equal to ~1e-14 on the assembly range; the dynamics use the series).
             Outside PHI_RANGE_DEG only ``exact`` is meaningful (simulations flag the knee there).
+        lookup: four-bar only, optional: :func:`knee_lookup` of ``p``'s series taken at ``theta_k``'s
+            value, shared by several evaluations at the same angle (the field's derivatives).
     Returns:
         (theta_t [rad], dk [m] shape (..., 2)): dk is the world vector from the femur's knee point
         K_f = hip + L_f e(theta_f) to the tibia's knee point K_t (zero for the pin knee and at phi = 0).
@@ -424,9 +478,10 @@ def knee_map(theta_f, theta_k, p: WalkerParams, knee: str, exact: bool = False):
         raise ValueError(f"knee must be 'pin' or 'fourbar', got {knee!r}")
     if exact:
         g = knee_curve(theta_k, p)
+    elif lookup is not None:
+        g = knee_curve_jet(theta_k, lookup)
     else:
-        coeffs = getattr(p, "knee_coeffs", None)
-        g = knee_curve_series(theta_k, knee_series_levels(p) if coeffs is None else coeffs)
+        g = knee_curve_series(theta_k, series_of(p))
     return theta_f + g[..., 0], rot(theta_f, g[..., 1:])
 
 

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxwalk import contact, dynamics, feet
-from jaxwalk.fourbar import knee_map, rot, unit
+from jaxwalk.fourbar import knee_lookup, knee_map, rot, series_of, unit
 from jaxwalk.kinematics import gravity_vector, lowest_points, normal
 from jaxwalk.params import WalkerConfig, WalkerParams
 
@@ -41,15 +41,16 @@ from jaxwalk.params import WalkerConfig, WalkerParams
 _FEM, _TIB, _FOOT = slice(0, 2), slice(3, 5), slice(6, 8)
 
 
-def _leg_coords(x, foot_v, p: WalkerParams, knee: str):
+def _leg_coords(x, foot_v, p: WalkerParams, knee: str, lookup=None):
     """One leg's coordinates relative to the hip as a function of ``x = (theta_f, theta_k)``, shape (8,).
 
     ``foot_v`` is the foot's contact point in the tibia frame relative to the ankle (the boundary
     point of the contact normal angle psi, :func:`jaxwalk.feet.foot_point`), held fixed: the foot row
     is the *material* point that is in contact, whose velocity the friction and damping act on.
+    ``lookup``: the four-bar's series lookup at ``x[1]``'s value (:func:`jaxwalk.fourbar.knee_lookup`).
     """
     theta_f, phi = x[0], x[1]
-    theta_t, dk = knee_map(theta_f, phi, p, knee)
+    theta_t, dk = knee_map(theta_f, phi, p, knee, lookup=lookup)
     knee_t = p.L_f * unit(theta_f) + dk
     femur = (p.L_f - p.l_f) * unit(theta_f)
     tibia = knee_t + p.l_ty * unit(theta_t) + p.l_tx * normal(theta_t)
@@ -59,11 +60,14 @@ def _leg_coords(x, foot_v, p: WalkerParams, knee: str):
 
 def _leg_pass(x, u, p: WalkerParams, knee: str):
     """(r (8,), J u (8,), J (8, 2), H u (8, 2)) of one leg at angles ``x`` and angular velocity ``u``."""
-    psi = feet.contact_psi(knee_map(x[0], x[1], p, knee)[0], p)
+    # the four-bar's series is looked up once at this angle, for the contact angle and every
+    # derivative below (the lookup is taken at a stop_gradient'ed angle: its derivatives are levels)
+    lookup = knee_lookup(x[1], series_of(p)) if knee == "fourbar" else None
+    psi = feet.contact_psi(knee_map(x[0], x[1], p, knee, lookup=lookup)[0], p)
     foot_v = feet.origin(p) + feet.boundary_point(psi, p)  # outside the derivatives: psi is held fixed
 
     def tangent(y):
-        out = jax.jvp(lambda z: _leg_coords(z, foot_v, p, knee), (y,), (u,))
+        out = jax.jvp(lambda z: _leg_coords(z, foot_v, p, knee, lookup), (y,), (u,))
         return out, out
 
     (jac, hu), (r, rd) = jax.jacfwd(tangent, has_aux=True)(x)
