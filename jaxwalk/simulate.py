@@ -304,6 +304,16 @@ def _step_block(p: WalkerParams, config: WalkerConfig, state: State):
 #: on the nodes (0, 1/3, 1)
 GAMMA0 = 1.0 / 6.0
 SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 4.0
+#: after a Newton failure the next steps stay at or below CAP_FRACTION of the failed step, a ceiling that
+#: rises by CAP_RELAX (4 notches of the step grid below) per accepted step. Newton fails where a step is
+#: too long for the contact's nonlinearity (89 % of the rejections of a 10 s pin walk; the exact
+#: Jacobian fails as often), and without the ceiling the controller proposed the failed size again
+#: right after the quartered step: 595 of 660 failures came singly, every second step in those
+#: stretches. Measured, 10 s walks: pin 4393 -> 3960 attempted steps, 743 -> 337 rejected, Newton
+#: iterations -12 %; four-bar 4239 -> 3871, 698 -> 324; 20 batched pin walkers over 9 s 78046 ->
+#: 71568 member steps. Fractions 0.35 / 0.71 gave 3957 / 4335 pin steps, a rise of 2 / 8 notches 4245 / 4079.
+CAP_FRACTION = 0.5
+CAP_RELAX = 2.0 ** (4 / 16)
 # step sizes are rounded down to the grid dt_max * 2^(-n / H_GRID): a batched and a single call of the same
 # member (whose error estimates differ in the last bits) then take the same steps, unless a proposed step
 # falls within rounding of a grid point, and a step costs on average 1 - 2^(-1 / (2 H_GRID)) ~ 2 % more
@@ -359,14 +369,15 @@ def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, h
     the step is accepted if <= 1 and Newton converged. Next step: ``h * clip(0.9 err^(-1/3), 0.2, 4)``,
     and after an accepted step no more than Gustafsson's predictive factor
     ``(h / h_prev) (err_prev / err)^(1/3)`` allows (fewer rejections where the error rises steadily, e.g.
-    into an impact). A Newton failure quarters the step. A step at dt_min is accepted whatever its error
-    (flagged if Newton failed). ``hist`` = (previous accepted step, its error) for the predictive
-    controller.
+    into an impact). A Newton failure quarters the step, and the steps after it stay at or below half
+    the failed one, a ceiling that rises by CAP_RELAX per accepted step (see CAP_FRACTION). A step at
+    dt_min is accepted whatever its error (flagged if Newton failed). ``hist`` = (previous accepted
+    step, its error, the ceiling) for the controller.
 
     Returns:
         (new state, new pv, next step size, new hist, newton_err, grf_max of the step, accepted).
     """
-    h_acc, e_acc = hist
+    h_acc, e_acc, h_cap = hist
     hh = jnp.clip(jnp.minimum(hp, t_stop - s.t), 0.0, p.dt_max)
     lu, (kq, kv) = _predicted_newton(p, config, s, hh, inverse=True)
     q1, v1, a1, diss, nerr, fm, a, vs = _advance(p, config, s, hh, lu, config.newton_iters)
@@ -390,9 +401,13 @@ def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, h
     clipped = hh < hp * (1 - 1e-9)
     h_new = jnp.maximum(_grid_step(jnp.clip(hh * fac, p.dt_min, p.dt_max), p.dt_max), p.dt_min)
     h_next = jnp.where(accept & clipped, jnp.maximum(h_new, hp), h_new)
+    # after a Newton failure: a ceiling below the failed step (on the step grid), relaxed per accepted step
+    failed_cap = _grid_step(CAP_FRACTION * hh, p.dt_max)
+    h_cap = jnp.where(newton_ok, jnp.where(accept, h_cap * CAP_RELAX, h_cap), failed_cap)
+    h_next = jnp.maximum(jnp.minimum(h_next, h_cap), p.dt_min)
     new, e, f = _commit(p, config, s, hh, (q1, v1, a1, diss, nerr, fm), accept)
     pv = jax.tree.map(lambda a_, b_: jnp.where(accept, a_, b_), s, pv)
-    hist = (jnp.where(accept, hh, h_acc), jnp.where(accept, e_safe, e_acc))
+    hist = (jnp.where(accept, hh, h_acc), jnp.where(accept, e_safe, e_acc), h_cap)
     return new, pv, h_next, hist, e, f, accept
 
 
@@ -624,7 +639,7 @@ def simulate_adaptive(
         return (st, prev, h, hist, k, acc), rows
 
     zero = jnp.zeros((), jnp.int32)
-    hist0 = (jnp.zeros(()), jnp.ones(()))
+    hist0 = (jnp.zeros(()), jnp.ones(()), jnp.asarray(jnp.inf))
     acc0 = (jnp.zeros((), dtype), jnp.zeros(2, dtype), zero, zero)
     init = (state0, state0, params.dt, hist0, zero, acc0)
     (final, *_), rows = jax.lax.scan(run_window, init, jnp.arange(n_windows))
