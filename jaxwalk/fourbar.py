@@ -361,8 +361,16 @@ def _jet_level(level, d, basis, rows):
     next level (zero past the last), and in ``rows`` (the links' derivatives) the same product, so
     every order of autodiff costs one product per level it reaches and one multiply per tangent."""
     del d
-    sl = rows[..., 3 * level : 3 * level + 3]
-    return jnp.sum(basis[..., :, None] * sl, axis=-2)
+    return _levels_product(basis, rows)[..., 3 * level : 3 * level + 3]
+
+
+def _levels_product(basis, rows):
+    """Every level at the lookup's angle, (..., 3 SERIES_LEVELS): one product (a ``dot``, which XLA
+    does not fuse with its operands, so the basis' cosines are computed once; the levels' calls share
+    it by XLA's common-subexpression elimination). Multiply-and-sum per level let XLA fuse the basis
+    into each level's kernel: 204 cosine elements per four-bar Newton iteration against 76."""
+    spec = "...d,...dc->...c" if rows.ndim == basis.ndim + 1 else "...d,dc->...c"
+    return jnp.einsum(spec, basis, rows)
 
 
 def _jet_level_jvp(level, primals, tangents):
@@ -371,7 +379,7 @@ def _jet_level_jvp(level, primals, tangents):
     out = _jet_level(level, d, basis, rows)
     tan = jnp.zeros_like(out)
     if type(drows) is not SymbolicZero:
-        tan = tan + jnp.sum(basis[..., :, None] * drows[..., 3 * level : 3 * level + 3], axis=-2)
+        tan = tan + _levels_product(basis, drows)[..., 3 * level : 3 * level + 3]
     if type(dd) is not SymbolicZero and level + 1 < SERIES_LEVELS:
         tan = tan + _jet_level(level + 1, d, basis, rows) * jnp.asarray(dd)[..., None]
     return out, tan
