@@ -359,7 +359,7 @@ def _jet_level(level, d, basis, rows):
 
     The value is the level at phi0 (``d`` only carries derivatives); its derivative in ``d`` is the
     next level (zero past the last), and in ``rows`` (the links' derivatives) the same product, so
-    every order of autodiff costs one product per level it reaches and one multiply per tangent."""
+    every order of autodiff costs a slice of one shared product and one multiply per tangent."""
     del d
     return _levels_product(basis, rows)[..., 3 * level : 3 * level + 3]
 
@@ -392,7 +392,7 @@ def knee_curve_jet(phi, lookup):
     """:func:`knee_curve` at ``phi`` from a :func:`knee_lookup` taken at ``phi``'s value.
 
     Its value is level 0 at phi0 and its phi-derivatives of every order are the next levels exactly
-    (zero past SERIES_LEVELS - 1), while each costs one (n x 3) product and a multiply per tangent:
+    (zero past SERIES_LEVELS - 1), while each costs a slice of one product and a multiply per tangent:
     no level of autodiff (mass matrix, convective terms, Newton and implicit-gradient Jacobians)
     differentiates the series. Derivatives in the links b1..b4 pass through the coefficients.
     ``phi`` must have the value the lookup was taken at (callers take both from the same angle).
