@@ -117,6 +117,40 @@ def test_vmapped_adaptive_equals_single_calls():
         np.testing.assert_allclose(batched.q[i], single.q, atol=VMAP_TOL, rtol=0)
 
 
+def test_a_newton_failure_keeps_the_next_steps_below_half_the_failed_one():
+    """The adaptive controller after a step whose simplified Newton did not converge: rejected, the next
+    step quartered, and a ceiling at half the failed step (on the step grid) that the following accepted
+    steps may not exceed, rising by CAP_RELAX per accepted step."""
+    import importlib
+
+    sim = importlib.import_module("jaxwalk.simulate")  # the package's ``simulate`` name is the function
+    p = default_params()
+    cfg = WalkerConfig(knee="pin")
+    # 20 ms after the initial heel strike, where the default Newton converges at a quarter of dt_max
+    # (the (4, 50) grid of test_vmap_over_slopes_equals_single_calls: one compiled program)
+    mid = simulate_steps(p, initial_state(p, "pin"), cfg, 4, 50).final
+    h = p.dt_max
+    hist0 = (jnp.zeros(()), jnp.ones(()), jnp.asarray(jnp.inf))
+    # one Newton iteration cannot bring the update below newton_tol: a Newton failure
+    one_iter = WalkerConfig(knee="pin", newton_iters=1)
+    st = sim._with_stage_guess(p, one_iter, mid)
+    step = jax.jit(sim._adaptive_step, static_argnums=1)
+    new, _, h_next, hist, e, _, accept = step(p, one_iter, st, st, h, hist0, 10.0)
+    assert not bool(accept) and float(e) == 0.0 and float(new.t) == float(st.t)
+    cap = float(hist[2])
+    assert cap == pytest.approx(float(sim._grid_step(0.5 * h, p.dt_max)), rel=1e-12)
+    assert float(h_next) <= 0.25 * h * (1 + 1e-12)
+    # an accepted step from there (the default budget converges at the quartered step) proposes at
+    # most the relaxed ceiling, where its error alone lets the step grow further
+    small = float(h_next)
+    new, _, h2, hist2, _, _, accept = step(p, cfg, st, st, small, hist, 10.0)
+    assert bool(accept)
+    assert float(hist2[2]) == pytest.approx(cap * sim.CAP_RELAX, rel=1e-12)
+    assert float(h2) <= float(hist2[2]) * (1 + 1e-12)
+    _, _, h_free, _, _, _, _ = step(p, cfg, st, st, small, hist0, 10.0)  # the same step, no ceiling
+    assert float(h_free) > float(h2)
+
+
 def test_adaptive_samples_do_not_change_the_steps_and_several_fit_in_one_step():
     """Samples are written as the steps pass them: a 0.02 ms output grid (up to 250 samples per step in
     free swing) takes the same steps as the 10 ms one, and its every 500th sample is the 10 ms run's. Its
