@@ -236,7 +236,7 @@ def _series_basis(phi):
 
     One fused elementwise kernel (the recurrence T_{k+1} = 2 s T_k - T_{k-1} has fewer flops but XLA
     emits one kernel per term: measured 58 kernels and slower). Only evaluated at stop_gradient'ed
-    angles by the simulations (:func:`_knee_curve_jet`), so arccos' singular derivative at the ends is
+    angles by the simulations (:func:`knee_lookup`), so arccos' singular derivative at the ends is
     never taken there. Outside the range the argument is clipped (simulations flag a knee there).
     """
     return jnp.cos(jnp.arccos(_series_argument(phi))[..., None] * _SERIES_K)
@@ -279,19 +279,6 @@ def knee_series_table(levels):
     return jnp.einsum("jdk,kc->jdc", jnp.asarray(_PIECES), levels)
 
 
-def _table_values(phi, table):
-    """The levels at ``phi`` from :func:`knee_series_table`'s pieces, (..., 3 SERIES_LEVELS).
-
-    Not differentiated in ``phi`` (``phi`` is ``stop_gradient``-ed; the simulations' phi-derivatives
-    come from the levels, :func:`_knee_curve_jet`): the local ``arccos`` has a singular derivative at
-    each piece's ends. Derivatives in the table (the links b1..b4) pass through the product.
-    """
-    x = (_series_argument(jax.lax.stop_gradient(phi)) + 1.0) * (0.5 * KNEE_PIECES)
-    j = jnp.clip(jnp.floor(x), 0, KNEE_PIECES - 1).astype(jnp.int32)
-    u = jnp.clip(2.0 * (x - j) - 1.0, -1.0, 1.0)
-    return jnp.einsum("...d,...dc->...c", _local_basis(u), table[j])
-
-
 #: the smallest ``vmap`` that takes the recurrence: the Radau step evaluates its two stages as a ``vmap``
 #: of 2, which keeps the cosines, so a single walker's programs (the periodic-gait solver's among them,
 #: whose compile time is a target) are the ones measured before the recurrence
@@ -332,7 +319,7 @@ def knee_curve_levels(phi, levels):
         levels: :func:`knee_series_levels` (evaluated as the series) or :func:`knee_series_table`
             (the same functions in pieces, what simulations use).
     """
-    out = _table_values(phi, levels) if levels.ndim == 3 else _series_basis(phi) @ levels
+    out = _levels_product(*knee_lookup(phi, levels)[1:]) if levels.ndim == 3 else _series_basis(phi) @ levels
     return out.reshape(out.shape[:-1] + (SERIES_LEVELS, 3))
 
 
@@ -342,7 +329,10 @@ def knee_lookup(phi, levels):
     ``basis`` (..., n) are the Chebyshev polynomials at phi0 and ``rows`` (..., n, 3 SERIES_LEVELS) the
     coefficients they multiply (the piece holding phi0 of :func:`knee_series_table`, or the whole
     range's :func:`knee_series_levels`), so that level ``l`` is ``basis @ rows[..., 3 l : 3 l + 3]``.
-    Computed once per angle and shared by every derivative taken there (:func:`knee_curve_jet`).
+    Computed once per angle and shared by every derivative taken there (:func:`knee_curve_jet`). Not
+    differentiated in ``phi`` (the phi-derivatives come from the levels): the pieces' local ``arccos``
+    has a singular derivative at each piece's ends. Derivatives in ``levels`` (the links b1..b4) pass
+    through ``rows``.
     """
     phi0 = jax.lax.stop_gradient(jnp.asarray(phi))
     if levels.ndim == 2:
@@ -401,12 +391,6 @@ def knee_curve_jet(phi, lookup):
     return _jet_level(0, jnp.asarray(phi) - phi0, basis, rows)
 
 
-def _knee_curve_jet(phi, levels):
-    """:func:`knee_curve` whose phi-derivatives come from the derivative series, not from autodiff
-    (:func:`knee_curve_jet` with the lookup taken at ``phi``)."""
-    return knee_curve_jet(phi, knee_lookup(phi, levels))
-
-
 def knee_curve_series(phi, coeffs):
     """:func:`knee_curve` from its series (``phi`` scalar or (n,)) (..., 3).
 
@@ -415,11 +399,11 @@ def knee_curve_series(phi, coeffs):
         coeffs: (SERIES_TERMS, 3) coefficients (:func:`knee_series`), the derivative levels of
             :func:`knee_series_levels`, or their pieces (:func:`knee_series_table`, what simulations
             carry): all give the same values (to ~1e-14); with the levels or pieces, derivatives in phi
-            are evaluated from the derivative series (:func:`_knee_curve_jet`).
+            are evaluated from the derivative series (:func:`knee_curve_jet`).
     """
     if coeffs.shape[-1] == 3:
         return _series_basis(phi) @ coeffs
-    return _knee_curve_jet(phi, coeffs)
+    return knee_curve_jet(phi, knee_lookup(phi, coeffs))
 
 
 @jax.tree_util.register_dataclass
