@@ -35,6 +35,9 @@ RADAU_RR = RADAU_R @ RADAU_R
 ORDER = 3
 #: Newton stops early once its relative update is below this (the error after it is smaller still)
 STOP_TOL = 1e-10
+#: with ``estimate``, Newton gives up once its contraction predicts an error above this many times the
+#: stop tolerance at the end of its budget (a failed step is retried shorter anyway)
+GIVE_UP_FACTOR = 100.0
 
 
 def exact_jacobian(acc_fn):
@@ -87,7 +90,7 @@ def _tangent_solve(g, y):
     return jnp.linalg.solve(mat, y.ravel()).reshape(y.shape)
 
 
-def radau_step(acc_fn, q0, v0, h, a_guess, lu, iters: int):
+def radau_step(acc_fn, q0, v0, h, a_guess, lu, iters: int, stop_tol=STOP_TOL, estimate: bool = False):
     """One Radau IIA step.
 
     Args:
@@ -98,10 +101,20 @@ def radau_step(acc_fn, q0, v0, h, a_guess, lu, iters: int):
         lu: :func:`newton_lu`'s factors or inverse (for this h), or a ``jac_fn`` (see :func:`newton_lu`) to
             rebuild and factor the Newton matrix at every iterate (at the last stage's state): more
             robust through contact switching, at the cost of one Jacobian per iteration.
-        iters: Newton iterations (static).
+        iters: Newton iterations at most (static).
+        stop_tol: Newton stops once its error measure is at or below this.
+        estimate: static. False: the error measure is the relative size of the last update
+            ``max |da| / (1 + max |a|)``. True: Hairer and Wanner's estimate of the error left after
+            it, ``theta / (1 - theta)`` times that size, with the contraction ``theta`` the ratio of the
+            last two updates (the first update counts as it is; where updates do not contract, the
+            last update); and Newton gives up as soon as ``theta`` predicts more than
+            ``GIVE_UP_FACTOR * stop_tol`` at the end of the budget. The adaptive steps use it with
+            the convergence tolerance (``WalkerConfig.newton_tol``): they stop once converged rather
+            than at 1e-10, and a step that will fail fails early (10 s walks: Newton iterations 19669
+            -> 8791 pin, 19787 -> ~8300 four-bar, with the extrapolated guess of the adaptive step).
     Returns:
         (q1, v1, stage accelerations (2, n), stage positions (2, n), stage velocities (2, n),
-        newton_err: relative size of the last Newton update).
+        newton_err: the error measure above).
     """
     n = q0.shape[0]
 
@@ -127,16 +140,26 @@ def radau_step(acc_fn, q0, v0, h, a_guess, lu, iters: int):
             return jnp.max(jnp.abs(da)) / (1.0 + jnp.max(jnp.abs(a)))
 
         def cond(carry):
-            i, _, err = carry
-            return (i < iters) & (err > STOP_TOL)
+            i, _, err, _ = carry
+            return (i < iters) & (err > stop_tol)
 
         def body(carry):
-            i, a, _ = carry
+            i, a, _, last = carry
             da = update(a)
             a = a - da
-            return i + 1, a, rel(da, a)
+            r = rel(da, a)
+            if not estimate:
+                return i + 1, a, r, r
+            theta = r / last  # last = inf at the first iteration: theta = 0, err = r
+            contracting = theta < 1.0
+            err = jnp.where(contracting & (i > 0), theta / (1.0 - theta) * r, r)
+            left = iters - i - 1
+            final = r * theta**left / jnp.maximum(1.0 - theta, 1e-3)
+            hopeless = (i > 0) & (err > stop_tol) & (~contracting | (final > GIVE_UP_FACTOR * stop_tol))
+            return jnp.where(hopeless, iters, i + 1), a, err, r
 
-        _, a, err = jax.lax.while_loop(cond, body, (0, a_init, jnp.asarray(jnp.inf, a_init.dtype)))
+        inf = jnp.asarray(jnp.inf, a_init.dtype)
+        _, a, err, _ = jax.lax.while_loop(cond, body, (0, a_init, inf, inf))
         return a, err
 
     a, err = jax.lax.custom_root(residual, a_guess, solve, _tangent_solve, has_aux=True)

@@ -18,7 +18,7 @@ import numpy as np
 
 from jaxwalk import _linalg, contact
 from jaxwalk.fourbar import with_knee_series
-from jaxwalk.integrator import RADAU_B, newton_lu, radau_step
+from jaxwalk.integrator import RADAU_B, RADAU_C, newton_lu, radau_step
 from jaxwalk.kinematics import lowest_points
 from jaxwalk.params import WalkerConfig, WalkerParams
 from jaxwalk.validate import validate
@@ -53,7 +53,9 @@ def describe_status(code: int) -> str:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class State:
-    """Integrator state: time [s], q (6,), qd (6,), dissipated energy so far [J], stage guess (2, 6)."""
+    """Integrator state: time [s], q (6,), qd (6,), dissipated energy so far [J], stage accelerations
+    (2, 6) (whose last is the acceleration at ``t``): the fixed-step paths carry it twice as the next
+    step's guess, the adaptive one the last step's two stages, from which it extrapolates its guess."""
 
     t: jax.Array
     q: jax.Array
@@ -90,7 +92,9 @@ class Trajectory:
         contact_vel: (…, 2, 2) velocity (v_t, v_n) of the feet's material points at those points [m/s].
         kinetic, potential, elastic_knee, elastic_ground: energies [J].
         dissipated: energy dissipated since t = 0 (kneecap + contact damping + friction) [J].
-        newton_err: largest relative Newton update since the previous sample.
+        newton_err: largest Newton error since the previous sample: the relative size of the last
+            update (fixed steps), the estimated relative error left after it (adaptive steps; see
+            :func:`jaxwalk.integrator.radau_step`). Above ``WalkerConfig.newton_tol``: not converged.
         n_steps: integrator steps attempted since the previous sample (rejected ones included).
         n_rejected: adaptive steps rejected since the previous sample.
         status: status bits (see ``describe_status``), sticky.
@@ -196,10 +200,11 @@ def _predicted_lu(p: WalkerParams, config: WalkerConfig, st: State, h):
     return _predicted_newton(p, config, st, h)[0]
 
 
-def _advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu, iters: int):
-    """One Radau step from ``st``: (q1, v1, stage guess, dissipated, newton_err, grf_max, a, vs)."""
+def _advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu, iters: int, **newton):
+    """One Radau step from ``st`` (its ``a`` the stage guess; ``newton``: radau_step's stopping
+    options): (q1, v1, stage guess, dissipated, newton_err, grf_max, a, vs)."""
     acc = lambda q, v: acceleration(q, v, p, config)[0]  # noqa: E731
-    q1, v1, a, qs, vs, err = radau_step(acc, st.q, st.qd, h, st.a, lu, iters)
+    q1, v1, a, qs, vs, err = radau_step(acc, st.q, st.qd, h, st.a, lu, iters, **newton)
     aux = jax.vmap(lambda q, v: acceleration(q, v, p, config)[1])(qs, vs)
     diss = st.dissipated + h * jnp.sum(RADAU_B * aux["p_diss"])
     fmax = jnp.max(aux["grf"][:, :, 1], axis=0)
@@ -360,6 +365,22 @@ def _hermite_state(t, t0, q0, v0, a0, t1, q1, v1, a1):
     return q, v
 
 
+def _extrapolated_guess(s: State, pv: State, h):
+    """Stage guess for a step h from ``s``: the last step's collocation polynomial extrapolated.
+
+    The acceleration of Radau IIA's (two-stage) collocation polynomial is the line through its stages
+    (``s.a``, at 1/3 and 1 of the step from ``pv``); taken at the new step's nodes. Measured on 10 s walks
+    against the stages' constant continuation, at Newton's tolerance 1e-10: pin iterations 19669 ->
+    18014 (the quadratic through the step's start too: 17728); with Newton stopping at convergence
+    (``radau_step``'s ``estimate``) 9199 (constant) -> 8791. The first step (no previous step) takes
+    the constant.
+    """
+    hp = s.t - pv.t
+    ratio = jnp.where(hp > 0, h / jnp.where(hp > 0, hp, 1.0), 0.0)
+    slope = 1.5 * (s.a[-1] - s.a[0])  # d a / d(t / hp)
+    return s.a[-1][None] + (ratio * jnp.asarray(RADAU_C))[:, None] * slope[None]
+
+
 def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, hp, hist, t_stop):
     """One attempted adaptive Radau step from ``s``; no step ends after ``t_stop`` (the horizon's end).
 
@@ -372,7 +393,9 @@ def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, h
     into an impact). A Newton failure quarters the step, and the steps after it stay at or below half
     the failed one, a ceiling that rises by CAP_RELAX per accepted step (see CAP_FRACTION). A step at
     dt_min is accepted whatever its error (flagged if Newton failed). ``hist`` = (previous accepted
-    step, its error, the ceiling) for the controller.
+    step, its error, the ceiling) for the controller. Newton starts from :func:`_extrapolated_guess`
+    and stops once converged to ``config.newton_tol`` (``radau_step``'s ``estimate``), not at 1e-10:
+    its error then is 1e-6 of the accelerations, far below the local error the step is held to.
 
     Returns:
         (new state, new pv, next step size, new hist, newton_err, grf_max of the step, accepted).
@@ -380,7 +403,9 @@ def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, h
     h_acc, e_acc, h_cap = hist
     hh = jnp.clip(jnp.minimum(hp, t_stop - s.t), 0.0, p.dt_max)
     lu, (kq, kv) = _predicted_newton(p, config, s, hh, inverse=True)
-    q1, v1, a1, diss, nerr, fm, a, vs = _advance(p, config, s, hh, lu, config.newton_iters)
+    guess = dataclasses.replace(s, a=_extrapolated_guess(s, pv, hh))
+    newton = dict(stop_tol=config.newton_tol, estimate=True)
+    q1, v1, _, diss, nerr, fm, a, vs = _advance(p, config, guess, hh, lu, config.newton_iters, **newton)
     e_v = hh * GAMMA0 * (s.a[-1] - 1.5 * a[0] + 0.5 * a[1])
     e_q = hh * GAMMA0 * (s.qd - 1.5 * vs[0] + 0.5 * vs[1])
     e_q, e_v = _filtered_error(e_q, e_v, hh, kq, kv)
@@ -405,7 +430,7 @@ def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, h
     failed_cap = _grid_step(CAP_FRACTION * hh, p.dt_max)
     h_cap = jnp.where(newton_ok, jnp.where(accept, h_cap * CAP_RELAX, h_cap), failed_cap)
     h_next = jnp.maximum(jnp.minimum(h_next, h_cap), p.dt_min)
-    new, e, f = _commit(p, config, s, hh, (q1, v1, a1, diss, nerr, fm), accept)
+    new, e, f = _commit(p, config, s, hh, (q1, v1, a, diss, nerr, fm), accept)
     pv = jax.tree.map(lambda a_, b_: jnp.where(accept, a_, b_), s, pv)
     hist = (jnp.where(accept, hh, h_acc), jnp.where(accept, e_safe, e_acc), h_cap)
     return new, pv, h_next, hist, e, f, accept

@@ -126,3 +126,38 @@ def test_radau_step_with_the_inverted_newton_matrix_equals_the_lu_one():
     assert float(by_lu[-1]) < 1e-10 and float(by_inv[-1]) < 1e-10
     for x, y in zip(by_lu[:2], by_inv[:2], strict=True):
         np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-15)
+
+
+def test_newton_stopping_at_convergence_meets_its_estimate_and_gives_up_early():
+    """``estimate=True`` (the adaptive steps' Newton): it stops at the convergence tolerance, and the
+    stages it returns are as close to the fully converged ones as its reported error says (Hairer and
+    Wanner's theta / (1 - theta) estimate, within a factor 10); a Newton whose updates grow stops after
+    its second iteration with the error flagged above the tolerance, where the plain measure runs the
+    whole budget."""
+    acc = lambda q, v: -1e4 * q - 500.0 * q**3 - 30.0 * v  # noqa: E731
+    jac = exact_jacobian(acc)
+    q, v, h = jnp.array([0.3, -0.1]), jnp.array([1.0, 2.0]), 0.01
+    a = jnp.stack([acc(q, v)] * 2)
+    lu = newton_lu(jac, q, v, h)
+    tight = radau_step(acc, q, v, h, a, lu, 40)
+    loose = radau_step(acc, q, v, h, a, lu, 6, stop_tol=1e-6, estimate=True)
+    assert float(tight[-1]) < 1e-10 and 0.0 < float(loose[-1]) <= 1e-6
+    actual = float(jnp.max(jnp.abs(loose[2] - tight[2])) / (1 + jnp.max(jnp.abs(tight[2]))))
+    assert 0.0 < actual <= 10 * float(loose[-1]), (actual, float(loose[-1]))
+
+    calls = []
+
+    def counted(q, v):
+        jax.debug.callback(lambda: calls.append(1))
+        return acc(q, v)
+
+    # the fixed-point iteration (a Newton matrix without the field's Jacobian) at 5x the step: the
+    # spring's h^2 k is 25, so the updates grow
+    explicit = newton_lu(lambda q, v: (jnp.zeros((2, 2)), jnp.zeros((2, 2))), q, v, 5 * h)
+    for estimate, evals in ((True, 2), (False, 6)):
+        calls.clear()
+        out = radau_step(counted, q, v, 5 * h, a, explicit, 6, stop_tol=1e-6, estimate=estimate)
+        jax.effects_barrier()
+        assert float(out[-1]) > 1e-6
+        # one callback per residual (the stages' vmap batches it)
+        assert len(calls) == evals, (estimate, len(calls))

@@ -1,5 +1,7 @@
 """simulate: vmap equals single calls, failures flagged without NaN, gradients match finite differences."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -184,3 +186,23 @@ def test_adaptive_step_budget_flags_the_interval_and_freezes_the_rest():
     q = np.asarray(traj.q)
     assert np.all(np.isfinite(q)) and np.all(q[2:] == q[1])  # frozen at the state where it stopped
     np.testing.assert_allclose(traj.t, [0.0, 0.05, 0.1, 0.15, 0.2], atol=1e-15)
+
+
+def test_the_adaptive_stage_guess_extrapolates_the_last_steps_collocation_line():
+    """The adaptive step's Newton guess: the line through the last step's two stage accelerations (at
+    1/3 and 1 of that step), taken at the new step's nodes; exact for a linear a(t), and the constant
+    continuation at the first step (no previous step)."""
+    import importlib
+
+    sim = importlib.import_module("jaxwalk.simulate")
+    alpha, beta = jnp.arange(6.0), jnp.linspace(-2.0, 3.0, 6)
+    line = lambda t: alpha + beta * t  # noqa: E731
+    t_p, hp, h = 0.4, 0.02, 0.05
+    prev = make_state(jnp.zeros(6), jnp.zeros(6), t_p)
+    st = make_state(jnp.zeros(6), jnp.zeros(6), t_p + hp)
+    st = dataclasses.replace(st, a=jnp.stack([line(t_p + hp / 3), line(t_p + hp)]))
+    guess = sim._extrapolated_guess(st, prev, h)
+    want = jnp.stack([line(t_p + hp + h / 3), line(t_p + hp + h)])
+    np.testing.assert_allclose(guess, want, rtol=1e-13, atol=1e-13)
+    first = sim._extrapolated_guess(st, st, h)
+    np.testing.assert_allclose(first, jnp.stack([st.a[-1]] * 2), rtol=0, atol=0)
