@@ -7,10 +7,11 @@ matrix R and nodes c,
 
 The method is stiffly accurate, so the step ends at the last stage: (q1, v1) = (Q_2, V_2).
 
-Newton: a fixed budget of simplified-Newton iterations with the Jacobian of ``a`` at the step's start
-(``jax.jacfwd``), the Newton matrix ``I - h^2 (R R) (x) K_q - h R (x) K_v`` LU-factored or inverted
-once (:func:`newton_lu`) and optionally reused over several steps. The size of the last Newton update
-is returned as the convergence measure (no extra residual evaluation), and callers flag it.
+Newton: at most a fixed budget of simplified-Newton iterations with the Jacobian of ``a`` at the step's
+start (``jax.jacfwd``), the Newton matrix ``I - h^2 (R R) (x) K_q - h R (x) K_v`` LU-factored or
+inverted once (:func:`newton_lu`) and optionally reused over several steps. The size of the last Newton
+update, or Hairer and Wanner's estimate of the error left after it (``estimate``), is returned as the
+convergence measure (no extra residual evaluation), and callers flag it.
 
 Gradients: the stage solve is wrapped in ``jax.lax.custom_root``, so derivatives with respect to
 anything the vector field closes over (parameters, the state) come from the implicit function theorem
@@ -111,7 +112,7 @@ def radau_step(acc_fn, q0, v0, h, a_guess, lu, iters: int, stop_tol=STOP_TOL, es
             ``GIVE_UP_FACTOR * stop_tol`` at the end of the budget. The adaptive steps use it with
             the convergence tolerance (``WalkerConfig.newton_tol``): they stop once converged rather
             than at 1e-10, and a step that will fail fails early (10 s walks: Newton iterations 19669
-            -> 8791 pin, 19787 -> ~8300 four-bar, with the extrapolated guess of the adaptive step).
+            -> 8791 pin, 19787 -> 8326 four-bar, with the extrapolated guess of the adaptive step).
     Returns:
         (q1, v1, stage accelerations (2, n), stage positions (2, n), stage velocities (2, n),
         newton_err: the error measure above).

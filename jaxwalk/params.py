@@ -114,9 +114,11 @@ class WalkerConfig:
 
     Attributes:
         knee: ``"pin"`` (JK, eq. 2) or ``"fourbar"`` (4B, eqs. 3-9).
-        newton_iters: Newton iterations per implicit step (fixed budget; the last update's size is
-            reported and flagged when above ``newton_tol``).
-        newton_tol: relative size of the last Newton update above which a step counts as unconverged.
+        newton_iters: Newton iterations per implicit step at most (fixed steps stop early once the
+            update is below 1e-10 relative, adaptive ones once converged to ``newton_tol``).
+        newton_tol: Newton error above which a step counts as unconverged (and is flagged, or
+            rejected in adaptive runs): the relative size of the last update (fixed steps), the
+            estimated relative error left after it (adaptive steps; ``integrator.radau_step``).
         jac_every: rebuild the Newton Jacobian every this many steps (1 = every step).
         substeps: a step whose simplified Newton did not converge is redone as this many substeps
             with full Newton (the matrix rebuilt at every iterate; 1 = no fallback).
