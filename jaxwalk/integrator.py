@@ -91,7 +91,9 @@ def _tangent_solve(g, y):
     return jnp.linalg.solve(mat, y.ravel()).reshape(y.shape)
 
 
-def radau_step(acc_fn, q0, v0, h, a_guess, lu, iters: int, stop_tol=STOP_TOL, estimate: bool = False):
+def radau_step(
+    acc_fn, q0, v0, h, a_guess, lu, iters: int, stop_tol=STOP_TOL, estimate: bool = False, count: bool = False
+):
     """One Radau IIA step.
 
     Args:
@@ -113,9 +115,10 @@ def radau_step(acc_fn, q0, v0, h, a_guess, lu, iters: int, stop_tol=STOP_TOL, es
             the convergence tolerance (``WalkerConfig.newton_tol``): they stop once converged rather
             than at 1e-10, and a step that will fail fails early (10 s walks: Newton iterations 19669
             -> 8791 pin, 19787 -> 8326 four-bar, with the extrapolated guess of the adaptive step).
+        count: static; also return the iterations Newton took (``iters`` where it gave up; a float).
     Returns:
         (q1, v1, stage accelerations (2, n), stage positions (2, n), stage velocities (2, n),
-        newton_err: the error measure above).
+        newton_err: the error measure above[, iterations with ``count``]).
     """
     n = q0.shape[0]
 
@@ -160,9 +163,9 @@ def radau_step(acc_fn, q0, v0, h, a_guess, lu, iters: int, stop_tol=STOP_TOL, es
             return jnp.where(hopeless, iters, i + 1), a, err, r
 
         inf = jnp.asarray(jnp.inf, a_init.dtype)
-        _, a, err, _ = jax.lax.while_loop(cond, body, (0, a_init, inf, inf))
-        return a, err
+        i, a, err, _ = jax.lax.while_loop(cond, body, (0, a_init, inf, inf))
+        return a, (err, i.astype(err.dtype))  # aux: float (custom_root's JVP gives aux tangents)
 
-    a, err = jax.lax.custom_root(residual, a_guess, solve, _tangent_solve, has_aux=True)
+    a, (err, i) = jax.lax.custom_root(residual, a_guess, solve, _tangent_solve, has_aux=True)
     qs, vs = stage_states(q0, v0, h, a)
-    return qs[-1], vs[-1], a, qs, vs, err
+    return (qs[-1], vs[-1], a, qs, vs, err) + ((i,) if count else ())

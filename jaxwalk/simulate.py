@@ -204,11 +204,11 @@ def _advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu, iters: int
     """One Radau step from ``st`` (its ``a`` the stage guess; ``newton``: radau_step's stopping
     options): (q1, v1, stage guess, dissipated, newton_err, grf_max, a, vs)."""
     acc = lambda q, v: acceleration(q, v, p, config)[0]  # noqa: E731
-    q1, v1, a, qs, vs, err = radau_step(acc, st.q, st.qd, h, st.a, lu, iters, **newton)
+    q1, v1, a, qs, vs, err, its = radau_step(acc, st.q, st.qd, h, st.a, lu, iters, count=True, **newton)
     aux = jax.vmap(lambda q, v: acceleration(q, v, p, config)[1])(qs, vs)
     diss = st.dissipated + h * jnp.sum(RADAU_B * aux["p_diss"])
     fmax = jnp.max(aux["grf"][:, :, 1], axis=0)
-    return q1, v1, jnp.stack([a[-1], a[-1]]), diss, err, fmax, a, vs
+    return q1, v1, jnp.stack([a[-1], a[-1]]), diss, err, fmax, a, vs, its
 
 
 def _robust_advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu):
@@ -330,6 +330,22 @@ H_GRID = 16
 SAMPLES_PER_WINDOW = 50
 
 
+#: an accepted adaptive step whose Newton converged within this many iterations hands its Newton matrix
+#: (the inverse, and K_q, K_v for the error filter) to the next step, which uses it if it has the same size
+#: (steps sit on a grid, so a step size repeats, e.g. at ``dt_max`` in swing) instead of a new Jacobian
+#: and inverse (13.6 us of a ~35 us pin step); a reused matrix that fails retries the same step with a
+#: new one (see :func:`_adaptive_step`)
+REUSE_ITERS = 2
+
+
+def adaptive_hist0(n: int = 6, dtype=jnp.float64):
+    """The step controller's starting ``hist`` for :func:`_adaptive_step` (``n`` coordinates): no previous
+    step, no ceiling, no Newton matrix to reuse (inverse (2n, 2n), K_q, K_v (n, n), its step, valid)."""
+    z = lambda *shape: jnp.zeros(shape, dtype)  # noqa: E731
+    cache = (z(2 * n, 2 * n), z(n, n), z(n, n), z(), jnp.zeros((), bool))
+    return (z(), jnp.ones((), dtype), jnp.asarray(jnp.inf, dtype), cache)
+
+
 def _grid_step(h, dt_max):
     """``h`` rounded down to the step-size grid ``dt_max 2^(-n / H_GRID)`` (n >= 0 an integer)."""
     n = jnp.ceil(H_GRID * jnp.log2(dt_max / h) - 1e-6)
@@ -400,12 +416,19 @@ def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, h
     Returns:
         (new state, new pv, next step size, new hist, newton_err, grf_max of the step, accepted).
     """
-    h_acc, e_acc, h_cap = hist
+    h_acc, e_acc, h_cap, (lu_c, kq_c, kv_c, h_c, ok_c) = hist
     hh = jnp.clip(jnp.minimum(hp, t_stop - s.t), 0.0, p.dt_max)
-    lu, (kq, kv) = _predicted_newton(p, config, s, hh, inverse=True)
+    reuse = ok_c & (hh == h_c)
+
+    def fresh(_):
+        lu, (kq, kv) = _predicted_newton(p, config, s, hh, inverse=True)
+        return lu, kq, kv
+
+    # ``lax.cond``: a single walker skips the Jacobian and inverse; under vmap both branches run
+    lu, kq, kv = jax.lax.cond(reuse, lambda _: (lu_c, kq_c, kv_c), fresh, None)
     guess = dataclasses.replace(s, a=_extrapolated_guess(s, pv, hh))
     newton = dict(stop_tol=config.newton_tol, estimate=True)
-    q1, v1, _, diss, nerr, fm, a, vs = _advance(p, config, guess, hh, lu, config.newton_iters, **newton)
+    q1, v1, _, diss, nerr, fm, a, vs, its = _advance(p, config, guess, hh, lu, config.newton_iters, **newton)
     e_v = hh * GAMMA0 * (s.a[-1] - 1.5 * a[0] + 0.5 * a[1])
     e_q = hh * GAMMA0 * (s.qd - 1.5 * vs[0] + 0.5 * vs[1])
     e_q, e_v = _filtered_error(e_q, e_v, hh, kq, kv)
@@ -415,24 +438,27 @@ def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, h
     err = jnp.sqrt(jnp.mean((jnp.concatenate([e_q, e_v]) / scale) ** 2))
     err = jnp.where(jnp.isfinite(err), err, jnp.inf)
     newton_ok = nerr <= config.newton_tol
-    at_min = hh <= p.dt_min * (1 + 1e-9)
+    # a reused matrix that failed: the same step again with a new one (not a Newton failure)
+    stale = reuse & ~newton_ok
+    at_min = (hh <= p.dt_min * (1 + 1e-9)) & ~stale
     accept = (newton_ok & (err <= 1.0)) | at_min
     e_safe = jnp.maximum(err, 1e-10)
     fac = jnp.clip(SAFETY * e_safe ** (-1.0 / 3.0), FAC_MIN, FAC_MAX)
     pred = SAFETY * (hh / h_acc) * (e_acc / e_safe) ** (1.0 / 3.0) * e_safe ** (-1.0 / 3.0)
     fac = jnp.where(accept & (h_acc > 0), jnp.clip(jnp.minimum(fac, pred), FAC_MIN, FAC_MAX), fac)
-    fac = jnp.where(newton_ok, fac, 0.25)
+    fac = jnp.where(newton_ok, fac, jnp.where(stale, 1.0, 0.25))
     # a step cut short by the horizon's end says nothing about the next step's size
     clipped = hh < hp * (1 - 1e-9)
     h_new = jnp.maximum(_grid_step(jnp.clip(hh * fac, p.dt_min, p.dt_max), p.dt_max), p.dt_min)
     h_next = jnp.where(accept & clipped, jnp.maximum(h_new, hp), h_new)
     # after a Newton failure: a ceiling below the failed step (on the step grid), relaxed per accepted step
     failed_cap = _grid_step(CAP_FRACTION * hh, p.dt_max)
-    h_cap = jnp.where(newton_ok, jnp.where(accept, h_cap * CAP_RELAX, h_cap), failed_cap)
+    h_cap = jnp.where(newton_ok | stale, jnp.where(accept, h_cap * CAP_RELAX, h_cap), failed_cap)
     h_next = jnp.maximum(jnp.minimum(h_next, h_cap), p.dt_min)
     new, e, f = _commit(p, config, s, hh, (q1, v1, a, diss, nerr, fm), accept)
     pv = jax.tree.map(lambda a_, b_: jnp.where(accept, a_, b_), s, pv)
-    hist = (jnp.where(accept, hh, h_acc), jnp.where(accept, e_safe, e_acc), h_cap)
+    cache = (lu, kq, kv, hh, accept & newton_ok & (its <= REUSE_ITERS))
+    hist = (jnp.where(accept, hh, h_acc), jnp.where(accept, e_safe, e_acc), h_cap, cache)
     return new, pv, h_next, hist, e, f, accept
 
 
@@ -664,7 +690,7 @@ def simulate_adaptive(
         return (st, prev, h, hist, k, acc), rows
 
     zero = jnp.zeros((), jnp.int32)
-    hist0 = (jnp.zeros(()), jnp.ones(()), jnp.asarray(jnp.inf))
+    hist0 = adaptive_hist0(state0.q.shape[0], dtype)
     acc0 = (jnp.zeros((), dtype), jnp.zeros(2, dtype), zero, zero)
     init = (state0, state0, params.dt, hist0, zero, acc0)
     (final, *_), rows = jax.lax.scan(run_window, init, jnp.arange(n_windows))

@@ -132,7 +132,7 @@ def test_a_newton_failure_keeps_the_next_steps_below_half_the_failed_one():
     # (the (4, 50) grid of test_vmap_over_slopes_equals_single_calls: one compiled program)
     mid = simulate_steps(p, initial_state(p, "pin"), cfg, 4, 50).final
     h = p.dt_max
-    hist0 = (jnp.zeros(()), jnp.ones(()), jnp.asarray(jnp.inf))
+    hist0 = sim.adaptive_hist0()
     # one Newton iteration cannot bring the update below newton_tol: a Newton failure
     one_iter = WalkerConfig(knee="pin", newton_iters=1)
     st = sim._with_stage_guess(p, one_iter, mid)
@@ -151,6 +151,39 @@ def test_a_newton_failure_keeps_the_next_steps_below_half_the_failed_one():
     assert float(h2) <= float(hist2[2]) * (1 + 1e-12)
     _, _, h_free, _, _, _, _ = step(p, cfg, st, st, small, hist0, 10.0)  # the same step, no ceiling
     assert float(h_free) > float(h2)
+
+
+def test_an_adaptive_step_reuses_the_last_newton_matrix_and_retries_a_stale_one_fresh():
+    """A step accepted within REUSE_ITERS Newton iterations hands its Newton matrix to the next step of
+    the same size, which then takes it (no new Jacobian) and lands within Newton's tolerance of the
+    step with a new matrix; a reused matrix that fails (here tripled, so that Newton diverges) rejects
+    the step, retries the same size with a new matrix and leaves the step ceiling alone, unlike a
+    Newton failure."""
+    import importlib
+
+    sim = importlib.import_module("jaxwalk.simulate")
+    p, cfg = default_params(), WalkerConfig(knee="pin")
+    # mid-swing at 0.3 s (the program of test_vmapped_adaptive_equals_single_calls' single calls)
+    st = sim._with_stage_guess(p, cfg, sim.simulate_adaptive(p, initial_state(p, "pin"), cfg, 30, 0.01).final)
+    step = jax.jit(sim._adaptive_step, static_argnums=1)
+    h = p.dt_max
+    s1, pv1, h1, hist1, _, _, accept = step(p, cfg, st, st, h, sim.adaptive_hist0(), 10.0)
+    inv1, _, _, h_c, valid = hist1[3]
+    assert bool(accept) and bool(valid) and float(h_c) == float(h) and float(h1) == float(h)
+    s2, _, _, hist2, _, _, accept = step(p, cfg, s1, pv1, h1, hist1, 10.0)
+    assert bool(accept) and bool(jnp.all(hist2[3][0] == inv1))  # the same matrix, not rebuilt
+    no_cache = hist1[:3] + (sim.adaptive_hist0()[3],)
+    s2_new, _, _, hist2_new, _, _, accept = step(p, cfg, s1, pv1, h1, no_cache, 10.0)
+    assert bool(accept) and not bool(jnp.all(hist2_new[3][0] == inv1))
+    # both converged to newton_tol (1e-6 of the accelerations): states ~h^2 1e-6 |a| apart at most
+    np.testing.assert_allclose(s2.q, s2_new.q, atol=1e-10, rtol=0)
+    np.testing.assert_allclose(s2.qd, s2_new.qd, atol=1e-8, rtol=0)
+    stale = hist1[:3] + ((3.0 * inv1, *hist1[3][1:]),)
+    s3, _, h3, hist3, e3, _, accept = step(p, cfg, s1, pv1, h1, stale, 10.0)
+    assert not bool(accept) and float(s3.t) == float(s1.t) and float(e3) == 0.0
+    assert float(h3) == float(h1)  # the same step again, not quartered
+    assert float(hist3[2]) == float(hist1[2]) == np.inf  # no ceiling
+    assert not bool(hist3[3][4])  # and a new matrix for it
 
 
 def test_adaptive_samples_do_not_change_the_steps_and_several_fit_in_one_step():
