@@ -7,8 +7,9 @@ matrix, so under ``vmap`` a batch of B walkers makes B calls, one matrix after t
 elementwise across the batch, and XLA fuses and vectorises it. For a single walker it lets XLA compile
 the adaptive step loop as one function (a loop holding a LAPACK call never is; :mod:`jaxwalk._xla`).
 :func:`solve` and :func:`inverse` take Gauss-Jordan under ``vmap`` (``jax.custom_batching.custom_vmap``),
-and for one system too where ``XLA_FLAGS`` sets a small-loop threshold (``JAXWALK_SMALL_LOOPS``);
-LAPACK for one system otherwise (the default).
+for one system too where ``XLA_FLAGS`` sets a small-loop threshold (``JAXWALK_SMALL_LOOPS``), and
+:func:`solve` for one system of at most :data:`GJ_SINGLE_N` unknowns (where its few fused operations
+cost less than LAPACK's calls); LAPACK for one larger system otherwise (the default).
 They are for matrices whose derivatives are not wanted (the Newton matrix, the error filter): their
 inputs are ``stop_gradient``-ed (``custom_vmap`` has no derivative rules of its own).
 """
@@ -52,9 +53,21 @@ def gauss_jordan_solve(a, b):
     return m[:, 0] if vec else m
 
 
+#: one system of at most this size is solved by Gauss-Jordan too (the error filter's 6 x 6: 1.1 us against
+#: 2.7 us for LAPACK's solve in a ``fori_loop``; a 12 x 12 inverse 7.6-9.0 us against 6.5-7.8)
+GJ_SINGLE_N = 8
+
+
+def small_loops_on() -> bool:
+    """Whether a program traced now runs with XLA's small-loop threshold (no LAPACK call wanted)."""
+    return _small_loops()
+
+
 @custom_vmap
 def _solve(a, b):
-    return gauss_jordan_solve(a, b) if _small_loops() else jnp.linalg.solve(a, b)
+    if _small_loops() or a.shape[-1] <= GJ_SINGLE_N:
+        return gauss_jordan_solve(a, b)
+    return jnp.linalg.solve(a, b)
 
 
 @_solve.def_vmap
@@ -85,8 +98,9 @@ def _inverse_vmap(axis_size, in_batched, a):
 
 def solve(a, b):
     """``x`` with ``a x = b`` (a (n, n), b (n,) or (n, k)), not differentiated: :func:`gauss_jordan_solve`
-    under ``vmap`` and, with small loops on (``JAXWALK_SMALL_LOOPS``, :mod:`jaxwalk._xla`), for one
-    system; LAPACK for one system otherwise (the default)."""
+    under ``vmap``, for one system of at most :data:`GJ_SINGLE_N` unknowns, and for any one system with
+    small loops on (``JAXWALK_SMALL_LOOPS``, :mod:`jaxwalk._xla`); LAPACK for one larger system
+    otherwise."""
     _check(a, b)
     return _solve(jax.lax.stop_gradient(a), jax.lax.stop_gradient(b))
 

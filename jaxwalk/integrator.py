@@ -25,6 +25,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_batching import custom_vmap
 from jax.scipy.linalg import lu_factor, lu_solve
 
 from jaxwalk import _linalg
@@ -34,6 +35,10 @@ RADAU_C = np.array([1.0 / 3.0, 1.0])
 RADAU_B = np.array([3.0 / 4.0, 1.0 / 4.0])
 RADAU_RR = RADAU_R @ RADAU_R
 ORDER = 3
+#: R's eigenvalues are lam and conj(lam) (1/3 +- i sqrt(2)/6); R = lam P + conj(lam) conj(P), with P the
+#: projector onto lam's eigenvector (Hairer and Wanner's transformation of the Newton matrix)
+RADAU_LAM = complex(np.linalg.eigvals(RADAU_R)[np.argmax(np.linalg.eigvals(RADAU_R).imag)])
+RADAU_P = (RADAU_R - np.conj(RADAU_LAM) * np.eye(2)) / (RADAU_LAM - np.conj(RADAU_LAM))
 #: Newton stops early once its relative update is below this (the error after it is smaller still)
 STOP_TOL = 1e-10
 #: with ``estimate``, Newton gives up once its contraction predicts an error above this many times the
@@ -59,21 +64,58 @@ def newton_lu(jac_fn, q, v, h, inverse: bool = False):
         jac_fn: ``(q, v) -> (K_q, K_v)``, the (possibly approximate) Jacobians of the acceleration.
             An approximation only slows Newton's convergence, never changes the converged step.
         inverse: static; False: LAPACK's LU factors (``jax.scipy.linalg.lu_factor``); True: the
-            inverse (:func:`jaxwalk._linalg.inverse`: LAPACK for one walker, Gauss-Jordan in array
-            operations under ``vmap``, where LAPACK makes one OpenBLAS call per member), so that a
-            Newton iteration is one fused matrix-vector product. The adaptive walks use it (with the
-            error filter's solve the same way): alternating rounds in one process against LU
-            factors and LAPACK solves (the parent of the commit that made the change), vmapped
-            64 pin walkers over 2 s 0.79x the time (median ratio; 20-256 walkers 0.77-0.91x in
-            earlier rounds), 40 four-bar walkers 0.86x, single walks 1.03x / 0.92x (noise); the
-            batched walk's compile ~3 s longer, the single one's unchanged; states 1e-13 apart
-            batched, 3e-14 single. The fixed-step and step-map paths (periodic gaits, gradients)
-            keep the LU factors.
+            inverse (:func:`newton_inverse`), so that a Newton iteration is one fused matrix-vector
+            product. The adaptive walks use it (with the error filter's solve the same way: vmapped
+            64 pin walkers over 2 s took 0.79x the time of LU factors and LAPACK solves, 40 four-bar
+            walkers 0.86x); the fixed-step and step-map paths (periodic gaits, gradients) keep the
+            LU factors.
     """
     kq, kv = jac_fn(q, v)
-    n = q.shape[0]
-    mat = jnp.eye(2 * n) - h**2 * jnp.kron(RADAU_RR, kq) - h * jnp.kron(RADAU_R, kv)
-    return _linalg.inverse(mat) if inverse else lu_factor(mat)
+    if inverse:
+        return newton_inverse(kq, kv, h)
+    return lu_factor(newton_matrix(kq, kv, h))
+
+
+def newton_matrix(kq, kv, h):
+    """The simplified Newton matrix ``I - h^2 (R R) (x) K_q - h R (x) K_v``, shape (2n, 2n)."""
+    n = kq.shape[0]
+    return jnp.eye(2 * n, dtype=kq.dtype) - h**2 * jnp.kron(RADAU_RR, kq) - h * jnp.kron(RADAU_R, kv)
+
+
+def newton_inverse(kq, kv, h):
+    """The inverse of :func:`newton_matrix`, not differentiated (its inputs are ``stop_gradient``-ed).
+
+    One walker: with ``R = lam P + conj(lam) conj(P)`` (``RADAU_LAM``, ``RADAU_P``) the matrix is
+    ``P (x) B + conj(P) (x) conj(B)`` with ``B = I - (h lam)^2 K_q - h lam K_v``, so its inverse is
+    ``2 Re(P (x) B^-1)``: one complex n x n LAPACK inverse instead of a real 2n x 2n one (5.2 against
+    7.5 us for the walker's 12 x 12, in a ``fori_loop``; equal to 4e-16). Under ``vmap``, and for one
+    walker with small loops on (``JAXWALK_SMALL_LOOPS``, no LAPACK call), Gauss-Jordan of the real
+    matrix (:func:`jaxwalk._linalg.inverse`).
+    """
+    return _newton_inverse(*(jax.lax.stop_gradient(x) for x in (kq, kv, jnp.asarray(h, kq.dtype))))
+
+
+@custom_vmap
+def _newton_inverse(kq, kv, h):
+    if _linalg.small_loops_on():
+        return _linalg.inverse(newton_matrix(kq, kv, h))
+    hl = h * RADAU_LAM
+    bi = jnp.linalg.inv(jnp.eye(kq.shape[0], dtype=kq.dtype) - hl**2 * kq - hl * kv)
+    # P's entries as Python scalars: an array constant here would become a batched operand of a
+    # ``lax.cond`` around the call under ``vmap``, which custom_vmap refuses
+    p = [[complex(x) for x in row] for row in RADAU_P]
+    return jnp.block([[2.0 * jnp.real(p[i][j] * bi) for j in range(2)] for i in range(2)])
+
+
+@_newton_inverse.def_vmap
+def _newton_inverse_vmap(axis_size, in_batched, kq, kv, h):
+    if not any(in_batched):
+        return _newton_inverse(kq, kv, h), False
+    kq, kv, h = (
+        x if b else jnp.broadcast_to(x, (axis_size, *x.shape))
+        for x, b in zip((kq, kv, h), in_batched, strict=True)
+    )
+    return jax.vmap(lambda *x: _linalg.inverse(newton_matrix(*x)))(kq, kv, h), True
 
 
 def stage_states(q0, v0, h, a):

@@ -360,8 +360,8 @@ def _filtered_error(e_q, e_v, h, kq, kv):
     dampers, the regularised friction) grows like h |lambda| although the L-stable step damps that mode;
     the filter divides it by ``1 - h GAMMA0 lambda``, so the step size follows the smooth motion. Non-stiff
     components keep their O(h^3) estimate. Written as one 6 x 6 solve (:func:`jaxwalk._linalg.solve`:
-    LAPACK for one walker, Gauss-Jordan under ``vmap``; not differentiated, as the estimate only picks
-    step sizes on a grid, whose derivative is zero):
+    Gauss-Jordan in array operations, for one walker and under ``vmap``; not differentiated, as the
+    estimate only picks step sizes on a grid, whose derivative is zero):
     ``(I - (h g)^2 K_q - h g K_v) f_v = e_v + h g K_q e_q``, ``f_q = e_q + h g f_v``.
     """
     hg = h * GAMMA0

@@ -112,6 +112,34 @@ def test_gauss_jordan_solve_matches_lapack_pivots_and_batches():
         jax.jit(jax.vmap(_linalg.inverse))(A), np.linalg.inv(A), rtol=SOLVE_RTOL, atol=1e-14
     )
     np.testing.assert_allclose(_linalg.inverse(A[0]), np.linalg.inv(A[0]), rtol=SOLVE_RTOL, atol=1e-14)
+    # one small system (the error filter's 6 x 6): Gauss-Jordan, cheaper than LAPACK's calls there
+    assert lapack_calls(_linalg.solve, A[0, :6, :6], B[0, :6]) == 0
+    np.testing.assert_allclose(
+        jax.jit(_linalg.solve)(A[0, :6, :6], B[0, :6]),
+        np.linalg.solve(A[0, :6, :6], B[0, :6]),
+        rtol=SOLVE_RTOL,
+        atol=1e-14,
+    )
+
+
+def test_newton_inverse_by_the_complex_transformation_equals_the_real_inverse():
+    """integrator.newton_inverse: for one walker 2 Re(P (x) B^-1) from one complex 6 x 6 inverse, under
+    vmap Gauss-Jordan of the real 12 x 12; both equal numpy's inverse of newton_matrix (stiff K_q as at
+    a contact: entries up to 1e6), and the projector P with lam reproduces R."""
+    from jaxwalk.integrator import RADAU_LAM, RADAU_P, RADAU_R, newton_inverse, newton_matrix
+
+    np.testing.assert_allclose(
+        (RADAU_LAM * RADAU_P + np.conj(RADAU_LAM) * np.conj(RADAU_P)).real, RADAU_R, atol=1e-15
+    )
+    rng = np.random.default_rng(7)
+    kq = rng.normal(size=(4, 6, 6)) * np.array([1.0, 1e2, 1e4, 1e6])[:, None, None]
+    kv = rng.normal(size=(4, 6, 6)) * np.array([1.0, 1e1, 1e2, 1e3])[:, None, None]
+    h = np.array([1e-2, 5e-3, 1e-3, 1e-4])
+    want = np.linalg.inv(np.asarray(jax.vmap(newton_matrix)(kq, kv, h)))
+    single = np.stack([jax.jit(newton_inverse)(kq[i], kv[i], h[i]) for i in range(4)])
+    batched = jax.jit(jax.vmap(newton_inverse))(kq, kv, h)
+    for got in (single, batched):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
 
 
 def test_radau_step_with_the_inverted_newton_matrix_equals_the_lu_one():
