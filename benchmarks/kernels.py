@@ -92,18 +92,24 @@ def kernel_report(hlo: str) -> dict:
                     transcendental(sub, acc)
         return acc
 
-    # the Newton loop's body is the largest loop body holding the stage fields; the step loop's body the
-    # largest one holding LAPACK's factorisation (or, without custom calls, the second largest)
+    # the step loop's body is the largest while-loop body, the Newton loop's the next one; the new
+    # Newton matrix of a step that does not reuse the last one is the largest conditional branch
     ranked = sorted(loops, key=lambda k: -sum(loops[k].values()))
-    bodies = [k for k in ranked if "region" in k or "while" in k]
+    while_bodies = set(re.findall(r"\bbody=%?([\w.\-]+)", hlo))
+    branches = set()
+    for group in re.findall(r"branch_computations=\{([^}]*)\}", hlo):
+        branches.update(x.strip().lstrip("%") for x in group.split(","))
+    branches.update(re.findall(r"(?:true|false)_computation=%?([\w.\-]+)", hlo))
+    bodies = [k for k in ranked if k in while_bodies]
     step = bodies[0] if bodies else None
     newton = next((k for k in bodies[1:] if sum(loops[k].values()) > 10), None)
+    matrix = next((k for k in ranked if k in branches and loops[k]["custom-call"]), None)
     out = dict(
         custom_calls=collections.Counter(re.findall(r'custom_call_target="([^"]+)"', hlo)),
         small_calls=hlo.count('xla_cpu_small_call="true"'),
         dots=sum(ops["dot"] for ops in loops.values()),
     )
-    for label, name in (("step body", step), ("Newton body", newton)):
+    for label, name in (("step body", step), ("Newton body", newton), ("new Newton matrix", matrix)):
         if name is None:
             continue
         out[label] = dict(
@@ -198,7 +204,7 @@ def main(argv=None) -> int:
         print(f"== {knee}: compiled walk (15 s, 10 ms samples) in {r['compile_s']:.1f} s")
         calls = dict(r["custom_calls"])
         print(f"   custom calls {calls}, dots {r['dots']}, loops compiled as one function {r['small_calls']}")
-        for label in ("step body", "Newton body"):
+        for label in ("step body", "Newton body", "new Newton matrix"):
             if label in r:
                 b = r[label]
                 print(f"   {label}: {b['kernels']} kernels {b['by_kind']}")
