@@ -69,7 +69,10 @@ soft constraint holds at that moment; jaxwalk's excludes its stored elastic ener
 Speed is wall seconds per simulated second, all measured in this process: jaxwalk's adaptive
 ``simulate`` (compiled first; median of ``REPEATS`` runs after ``block_until_ready``), MuJoCo's
 recorded loop (the run the descriptors come from: Python around every ``mj_step``), and a bare
-``mj_step(model, data, nstep)`` over the same steps (MuJoCo's own loop in C).
+``mj_step(model, data, nstep)`` over the same steps (MuJoCo's own loop in C). This machine's speed
+drifts by up to 1.5x within minutes, so the headline ratio comes from ``--paired`` rounds of one
+jaxwalk run and one bare MuJoCo run back to back (the first MuJoCo run of the list, the mimic kneecap
+by default): the median of the rounds' ratios.
 
 Run ``python benchmarks/vs_mujoco.py [--quick] [--t-final S] [--mujoco mimic:1e-4 stiff:5e-4]
 [--mj-out-dt S] [--no-scuff-gate]``; needs ``pip install -e '.[bench]'`` (mujoco).
@@ -106,6 +109,7 @@ OUT_DT = 0.005  # [s] output interval of both engines (MuJoCo: --mj-out-dt)
 T_FULL = 15.0  # [s] default horizon: about 20 steps of 0.74 s
 T_QUICK = 3.0  # [s] --quick: about 4 steps
 REPEATS = 3  # timed runs per engine (median reported)
+TARGET_VS_MUJOCO = 3.0  # jaxwalk per simulated second against MuJoCo's C loop (issue 14)
 #: MuJoCo runs as kneecap:timestep. 1e-4 s: the mimic kneecap's step period moves by 0.1 % from 1e-4 to
 #: 5e-5 s, by 3 % at 1.5e-4 s, and the walker falls at 2e-4 s (explicit kneecap damping). The stiff
 #: kneecap walks at 5e-4 s; its period is then within 2 % of its 1e-4 and 5e-5 s runs, which are
@@ -521,6 +525,9 @@ def main(argv=None) -> int:
     ap.add_argument("--mj-out-dt", type=float, default=OUT_DT, help="MuJoCo recording interval [s]")
     ap.add_argument("--no-scuff-gate", action="store_true", help="MuJoCo: keep swing-foot contact on")
     ap.add_argument("--last", type=int, default=None, help="steps averaged (default 4; quick: 2)")
+    ap.add_argument(
+        "--paired", type=int, default=None, help="paired jaxwalk / MuJoCo rounds (default 7; quick: 2)"
+    )
     args = ap.parse_args(argv)
     try:
         import mujoco
@@ -530,6 +537,7 @@ def main(argv=None) -> int:
     t_final = args.t_final if args.t_final is not None else (T_QUICK if args.quick else T_FULL)
     repeats = 1 if args.quick else REPEATS
     last = args.last if args.last is not None else (2 if args.quick else 4)
+    paired = args.paired if args.paired is not None else (2 if args.quick else 7)
     scuff_gate = not args.no_scuff_gate
 
     print(f"date: {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC")
@@ -563,6 +571,7 @@ def main(argv=None) -> int:
     desc = {"jaxwalk": gait.step_descriptors(traj, weight)}
     steps = {"jaxwalk": count_steps(traj)}
     notes = []
+    pair = None
     for kneecap, dt in args.mujoco:
         label = f"MuJoCo {kneecap} dt={dt:g}"
         t0 = time.perf_counter()
@@ -586,6 +595,8 @@ def main(argv=None) -> int:
             )
         )
         n_bare = rec["n_steps"]
+        if pair is None:
+            pair = (label, model, q0, qd0, n_bare)
         bare = [bare_mujoco(model, q0, qd0, n_bare) for _ in range(repeats)]
         bare_wall = statistics.median(b[0] for b in bare)
         dq = float(np.max(np.abs(bare[-1][1] - rec["end_qpos"])))
@@ -622,7 +633,28 @@ def main(argv=None) -> int:
     print(descriptor_table(desc, steps, last))
     print()
     print("\n".join(notes))
+    if pair is not None and paired > 0:
+        label, model, q0, qd0, n_bare = pair
+        ratios = paired_ratios(p, s0, t_final, model, q0, qd0, n_bare, paired)
+        med = statistics.median(ratios)
+        print(
+            f"paired rounds (jaxwalk simulate, then {label} mj_step(nstep), {paired} rounds): MuJoCo / "
+            f"jaxwalk wall {' '.join(f'{r:.2f}' for r in ratios)}; median {med:.2f}x "
+            f"(target >= {TARGET_VS_MUJOCO:g}x: {'met' if med >= TARGET_VS_MUJOCO else 'missed'})"
+        )
     return 0
+
+
+def paired_ratios(p: WalkerParams, s0, t_final: float, model, q0, qd0, n_bare: int, rounds: int) -> list:
+    """MuJoCo's C loop wall / jaxwalk's wall of ``rounds`` back-to-back pairs (jaxwalk compiled already)."""
+    cfg = WalkerConfig(knee="pin", kneecap_pull=False, scuff_gate=True)
+    out = []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        jax.block_until_ready(simulate(p, s0, cfg, t_final=t_final, out_dt=OUT_DT))
+        jw = time.perf_counter() - t0
+        out.append(bare_mujoco(model, q0, qd0, n_bare)[0] / jw)
+    return out
 
 
 if __name__ == "__main__":
