@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax.custom_batching import custom_vmap
 
 from jaxwalk._xla import small_loops_active as _small_loops  # read when a program is traced
@@ -38,7 +37,9 @@ def gauss_jordan_solve(a, b):
     n = a.shape[-1]
     vec = b.ndim == 1
     m = jnp.concatenate([a, b[:, None] if vec else b], axis=1).astype(jnp.result_type(a, b))
-    rows = np.arange(n)
+    # an iota, not a numpy constant: a constant in a custom_vmap body that runs inside a vmapped
+    # ``lax.cond`` (the adaptive step's new Newton matrix) becomes a batched operand, which it refuses
+    rows = jax.lax.iota(jnp.int32, n)
     for k in range(n):
         # m holds a's columns k.. (the earlier ones are unit columns by now, not kept) and b's
         e_k = (rows == k).astype(m.dtype)

@@ -77,9 +77,14 @@ def newton_lu(jac_fn, q, v, h, inverse: bool = False):
 
 
 def newton_matrix(kq, kv, h):
-    """The simplified Newton matrix ``I - h^2 (R R) (x) K_q - h R (x) K_v``, shape (2n, 2n)."""
-    n = kq.shape[0]
-    return jnp.eye(2 * n, dtype=kq.dtype) - h**2 * jnp.kron(RADAU_RR, kq) - h * jnp.kron(RADAU_R, kv)
+    """The simplified Newton matrix ``I - h^2 (R R) (x) K_q - h R (x) K_v``, shape (2n, 2n).
+
+    R's entries enter as Python scalars, so that the matrix is built without array constants (which
+    :func:`newton_inverse`'s ``custom_vmap`` body may not hold; see :func:`_newton_inverse`)."""
+    eye = jnp.eye(kq.shape[0], dtype=kq.dtype)
+    r, rr = RADAU_R.tolist(), RADAU_RR.tolist()
+    blocks = [[(i == j) * eye - h**2 * rr[i][j] * kq - h * r[i][j] * kv for j in range(2)] for i in range(2)]
+    return jnp.block(blocks)
 
 
 def newton_inverse(kq, kv, h):
@@ -101,8 +106,8 @@ def _newton_inverse(kq, kv, h):
         return _linalg.inverse(newton_matrix(kq, kv, h))
     hl = h * RADAU_LAM
     bi = jnp.linalg.inv(jnp.eye(kq.shape[0], dtype=kq.dtype) - hl**2 * kq - hl * kv)
-    # P's entries as Python scalars: an array constant here would become a batched operand of a
-    # ``lax.cond`` around the call under ``vmap``, which custom_vmap refuses
+    # no array constants in this body (P's entries as Python scalars, newton_matrix's too): under
+    # ``vmap`` a ``lax.cond`` around the call (the adaptive step's) batches them, which custom_vmap refuses
     p = [[complex(x) for x in row] for row in RADAU_P]
     return jnp.block([[2.0 * jnp.real(p[i][j] * bi) for j in range(2)] for i in range(2)])
 

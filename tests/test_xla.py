@@ -127,3 +127,24 @@ def test_small_loops_walk_equals_the_default_one():
     assert runs["1"]["small_calls"] > runs["0"]["small_calls"]
     assert runs["1"]["steps"] == runs["0"]["steps"]
     np.testing.assert_allclose(runs["1"]["q"], runs["0"]["q"], rtol=0, atol=SMALL_LOOPS_ATOL)
+
+
+def test_small_loops_trace_a_vmapped_walk(monkeypatch):
+    """With small loops on, a vmapped adaptive walk traces (its new Newton matrix, inside a vmapped
+    ``lax.cond``, takes the Gauss-Jordan bodies of ``custom_vmap`` functions, which may hold no array
+    constants there) and holds no LAPACK call, single or batched."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxwalk import WalkerConfig, default_params
+    from jaxwalk.initial import initial_state
+    from jaxwalk.simulate import simulate_adaptive
+
+    monkeypatch.setenv("XLA_FLAGS", SMALL)  # read when tracing
+    p, cfg = default_params(), WalkerConfig(knee="pin")
+    s0 = initial_state(p, "pin")
+    slopes = jnp.asarray([-0.02, -0.015])
+    batched = jax.jit(jax.vmap(lambda s: simulate_adaptive.__wrapped__(p.replace(slope=s), s0, cfg, 3, 0.01)))
+    single = jax.jit(lambda s: simulate_adaptive.__wrapped__(p.replace(slope=s), s0, cfg, 3, 0.01))
+    for f, x in ((batched, slopes), (single, slopes[0])):
+        assert f.lower(x).as_text().count("lapack") == 0
