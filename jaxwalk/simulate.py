@@ -333,8 +333,9 @@ SAMPLES_PER_WINDOW = 50
 #: an accepted adaptive step whose Newton converged within this many iterations hands its Newton matrix
 #: (the inverse, and K_q, K_v for the error filter) to the next step, which uses it if it has the same size
 #: (steps sit on a grid, so a step size repeats, e.g. at ``dt_max`` in swing) instead of a new Jacobian
-#: and inverse (13.6 us of a ~35 us pin step); a reused matrix that fails retries the same step with a
-#: new one (see :func:`_adaptive_step`)
+#: and inverse (13.6 us in a ``fori_loop`` against 23 us for a whole attempted pin step, before). 10 s
+#: pin walks: 40 % of the steps keep the matrix, at 2.2 Newton iterations; 20 s walks 0.86-0.90x the
+#: time (four-bar 0.88-0.92x); no change under ``vmap``, where ``lax.cond`` runs both branches
 REUSE_ITERS = 2
 
 
@@ -409,7 +410,11 @@ def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, h
     into an impact). A Newton failure quarters the step, and the steps after it stay at or below half
     the failed one, a ceiling that rises by CAP_RELAX per accepted step (see CAP_FRACTION). A step at
     dt_min is accepted whatever its error (flagged if Newton failed). ``hist`` = (previous accepted
-    step, its error, the ceiling) for the controller. Newton starts from :func:`_extrapolated_guess`
+    step, its error, the ceiling, the kept Newton matrix: :func:`adaptive_hist0`) for the controller.
+    The Newton matrix (and the filter's K_q, K_v) is the last step's when that step kept it
+    (:data:`REUSE_ITERS`) and this step has its size, else new at the predicted step end; a kept matrix
+    whose Newton fails rejects the step and retries the same size with a new one, without the ceiling.
+    Newton starts from :func:`_extrapolated_guess`
     and stops once converged to ``config.newton_tol`` (``radau_step``'s ``estimate``), not at 1e-10:
     its error then is 1e-6 of the accelerations, far below the local error the step is held to.
 
