@@ -77,10 +77,14 @@ def newton_lu(jac_fn, q, v, h, inverse: bool = False):
 
 
 def newton_matrix(kq, kv, h):
-    """The simplified Newton matrix ``I - h^2 (R R) (x) K_q - h R (x) K_v``, shape (2n, 2n).
+    """The simplified Newton matrix ``I - h^2 (R R) (x) K_q - h R (x) K_v``, shape (2n, 2n)."""
+    n = kq.shape[0]
+    return jnp.eye(2 * n, dtype=kq.dtype) - h**2 * jnp.kron(RADAU_RR, kq) - h * jnp.kron(RADAU_R, kv)
 
-    R's entries enter as Python scalars, so that the matrix is built without array constants (which
-    :func:`newton_inverse`'s ``custom_vmap`` body may not hold; see :func:`_newton_inverse`)."""
+
+def _newton_matrix_of_scalars(kq, kv, h):
+    """:func:`newton_matrix` with R's entries as Python scalars, built without array constants (which
+    :func:`_newton_inverse`'s ``custom_vmap`` body may not hold)."""
     eye = jnp.eye(kq.shape[0], dtype=kq.dtype)
     r, rr = RADAU_R.tolist(), RADAU_RR.tolist()
     blocks = [[(i == j) * eye - h**2 * rr[i][j] * kq - h * r[i][j] * kv for j in range(2)] for i in range(2)]
@@ -103,10 +107,10 @@ def newton_inverse(kq, kv, h):
 @custom_vmap
 def _newton_inverse(kq, kv, h):
     if _linalg.small_loops_on():
-        return _linalg.inverse(newton_matrix(kq, kv, h))
+        return _linalg.inverse(_newton_matrix_of_scalars(kq, kv, h))
     hl = h * RADAU_LAM
     bi = jnp.linalg.inv(jnp.eye(kq.shape[0], dtype=kq.dtype) - hl**2 * kq - hl * kv)
-    # no array constants in this body (P's entries as Python scalars, newton_matrix's too): under
+    # no array constants in this body (P's entries as Python scalars, the matrix's too): under
     # ``vmap`` a ``lax.cond`` around the call (the adaptive step's) batches them, which custom_vmap refuses
     p = [[complex(x) for x in row] for row in RADAU_P]
     return jnp.block([[2.0 * jnp.real(p[i][j] * bi) for j in range(2)] for i in range(2)])
