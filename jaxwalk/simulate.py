@@ -202,7 +202,8 @@ def _predicted_lu(p: WalkerParams, config: WalkerConfig, st: State, h):
 
 def _advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu, iters: int, **newton):
     """One Radau step from ``st`` (its ``a`` the stage guess; ``newton``: radau_step's stopping
-    options): (q1, v1, stage guess, dissipated, newton_err, grf_max, a, vs)."""
+    options): (q1, v1, stage guess, dissipated, newton_err, grf_max, a, vs, Newton's iterations: with
+    ``estimate`` only, else 0)."""
     acc = lambda q, v: acceleration(q, v, p, config)[0]  # noqa: E731
     # the iteration count only where the adaptive step asks for it (the fixed-step programs stay as they were)
     out = radau_step(acc, st.q, st.qd, h, st.a, lu, iters, count=bool(newton.get("estimate")), **newton)
