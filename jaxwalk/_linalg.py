@@ -59,11 +59,6 @@ def gauss_jordan_solve(a, b):
 GJ_SINGLE_N = 8
 
 
-def small_loops_on() -> bool:
-    """Whether a program traced now runs with XLA's small-loop threshold (no LAPACK call wanted)."""
-    return _small_loops()
-
-
 @custom_vmap
 def _solve(a, b):
     if _small_loops() or a.shape[-1] <= GJ_SINGLE_N:

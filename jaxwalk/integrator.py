@@ -29,6 +29,7 @@ from jax.custom_batching import custom_vmap
 from jax.scipy.linalg import lu_factor, lu_solve
 
 from jaxwalk import _linalg
+from jaxwalk._xla import small_loops_active  # read when a program is traced
 
 RADAU_R = np.array([[5.0 / 12.0, -1.0 / 12.0], [3.0 / 4.0, 1.0 / 4.0]])
 RADAU_C = np.array([1.0 / 3.0, 1.0])
@@ -37,7 +38,7 @@ RADAU_RR = RADAU_R @ RADAU_R
 ORDER = 3
 #: R's eigenvalues are lam and conj(lam) (1/3 +- i sqrt(2)/6); R = lam P + conj(lam) conj(P), with P the
 #: projector onto lam's eigenvector (Hairer and Wanner's transformation of the Newton matrix)
-RADAU_LAM = complex(np.linalg.eigvals(RADAU_R)[np.argmax(np.linalg.eigvals(RADAU_R).imag)])
+RADAU_LAM = complex(max(np.linalg.eigvals(RADAU_R), key=lambda z: z.imag))
 RADAU_P = (RADAU_R - np.conj(RADAU_LAM) * np.eye(2)) / (RADAU_LAM - np.conj(RADAU_LAM))
 #: Newton stops early once its relative update is below this (the error after it is smaller still)
 STOP_TOL = 1e-10
@@ -106,7 +107,7 @@ def newton_inverse(kq, kv, h):
 
 @custom_vmap
 def _newton_inverse(kq, kv, h):
-    if _linalg.small_loops_on():
+    if small_loops_active():
         return _linalg.inverse(_newton_matrix_of_scalars(kq, kv, h))
     hl = h * RADAU_LAM
     bi = jnp.linalg.inv(jnp.eye(kq.shape[0], dtype=kq.dtype) - hl**2 * kq - hl * kv)

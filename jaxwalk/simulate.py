@@ -206,9 +206,10 @@ def _advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu, iters: int
     ``estimate`` only, else 0)."""
     acc = lambda q, v: acceleration(q, v, p, config)[0]  # noqa: E731
     # the iteration count only where the adaptive step asks for it (the fixed-step programs stay as they were)
-    out = radau_step(acc, st.q, st.qd, h, st.a, lu, iters, count=bool(newton.get("estimate")), **newton)
+    count = bool(newton.get("estimate"))
+    out = radau_step(acc, st.q, st.qd, h, st.a, lu, iters, count=count, **newton)
     q1, v1, a, qs, vs, err = out[:6]
-    its = out[6] if len(out) > 6 else jnp.zeros((), err.dtype)
+    its = out[6] if count else jnp.zeros((), err.dtype)
     aux = jax.vmap(lambda q, v: acceleration(q, v, p, config)[1])(qs, vs)
     diss = st.dissipated + h * jnp.sum(RADAU_B * aux["p_diss"])
     fmax = jnp.max(aux["grf"][:, :, 1], axis=0)
