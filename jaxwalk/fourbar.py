@@ -180,6 +180,9 @@ SERIES_TAIL_TOL = 1e-12  # largest allowed |coefficient| among the last four (co
 #: phi-derivatives (the vector field needs two, its Jacobians - Newton, implicit gradients - three, and
 #: one more keeps second derivatives of those exact)
 SERIES_LEVELS = 5
+#: levels looked up together: the field's (0 .. FIELD_LEVELS - 1) and the rest, which only a derivative
+#: of the field reads (:func:`knee_lookup`), so that a simulation gathers and multiplies 9 of the 15 columns
+FIELD_LEVELS = 3
 
 
 def _chebyshev_derivative_matrix(n: int) -> np.ndarray:
@@ -319,28 +322,38 @@ def knee_curve_levels(phi, levels):
         levels: :func:`knee_series_levels` (evaluated as the series) or :func:`knee_series_table`
             (the same functions in pieces, what simulations use).
     """
-    out = _levels_product(*knee_lookup(phi, levels)[1:]) if levels.ndim == 3 else _series_basis(phi) @ levels
+    if levels.ndim == 3:
+        _, basis, rows = knee_lookup(phi, levels)
+        out = jnp.concatenate([_levels_product(basis, r) for r in rows], axis=-1)
+    else:
+        out = _series_basis(phi) @ levels
     return out.reshape(out.shape[:-1] + (SERIES_LEVELS, 3))
 
 
 def knee_lookup(phi, levels):
     """What evaluating the levels at ``phi0 = stop_gradient(phi)`` needs: ``(phi0, basis, rows)``.
 
-    ``basis`` (..., n) are the Chebyshev polynomials at phi0 and ``rows`` (..., n, 3 SERIES_LEVELS) the
-    coefficients they multiply (the piece holding phi0 of :func:`knee_series_table`, or the whole
-    range's :func:`knee_series_levels`), so that level ``l`` is ``basis @ rows[..., 3 l : 3 l + 3]``.
+    ``basis`` (..., n) are the Chebyshev polynomials at phi0 and ``rows`` the coefficients they multiply
+    (the piece holding phi0 of :func:`knee_series_table`, or the whole range's :func:`knee_series_levels`)
+    in two groups: ``(levels 0 .. FIELD_LEVELS - 1, the rest)``, (..., n, 3 FIELD_LEVELS) and
+    (..., n, 3 (SERIES_LEVELS - FIELD_LEVELS)), so that level ``l < FIELD_LEVELS`` is
+    ``basis @ rows[0][..., 3 l : 3 l + 3]``. A simulation's field reads the first group only, so the
+    second is never gathered there (vmap 256: the four-bar acceleration 1.12 against 1.59 us per walker
+    with all levels in one group); derivatives of the field (implicit gradients) read both.
     Computed once per angle and shared by every derivative taken there (:func:`knee_curve_jet`). Not
     differentiated in ``phi`` (the phi-derivatives come from the levels): the pieces' local ``arccos``
     has a singular derivative at each piece's ends. Derivatives in ``levels`` (the links b1..b4) pass
     through ``rows``.
     """
     phi0 = jax.lax.stop_gradient(jnp.asarray(phi))
+    cut = 3 * FIELD_LEVELS
     if levels.ndim == 2:
-        return phi0, _series_basis(phi0), levels
+        return phi0, _series_basis(phi0), (levels[:, :cut], levels[:, cut:])
     x = (_series_argument(phi0) + 1.0) * (0.5 * KNEE_PIECES)
     j = jnp.clip(jnp.floor(x), 0, KNEE_PIECES - 1).astype(jnp.int32)
     u = jnp.clip(2.0 * (x - j) - 1.0, -1.0, 1.0)
-    return phi0, _local_basis(u), levels[j]
+    # two gathers of column ranges (not one gather sliced): the second is dead code in a simulation
+    return phi0, _local_basis(u), (levels[j, :, :cut], levels[j, :, cut:])
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
@@ -349,13 +362,20 @@ def _jet_level(level, d, basis, rows):
 
     The value is the level at phi0 (``d`` only carries derivatives); its derivative in ``d`` is the
     next level (zero past the last), and in ``rows`` (the links' derivatives) the same product, so
-    every order of autodiff costs a slice of one shared product and one multiply per tangent."""
+    every order of autodiff costs a slice of one shared product (per group of levels, :func:`knee_lookup`)
+    and one multiply per tangent."""
     del d
-    return _levels_product(basis, rows)[..., 3 * level : 3 * level + 3]
+    return _level_of(level, basis, rows)
+
+
+def _level_of(level, basis, rows):
+    """Level ``level`` from the product of its group of ``rows`` (:func:`knee_lookup`)."""
+    group, at = (0, level) if level < FIELD_LEVELS else (1, level - FIELD_LEVELS)
+    return _levels_product(basis, rows[group])[..., 3 * at : 3 * at + 3]
 
 
 def _levels_product(basis, rows):
-    """Every level at the lookup's angle, (..., 3 SERIES_LEVELS): one product (a ``dot``, which XLA
+    """The levels of one group at the lookup's angle (:func:`knee_lookup`): one product (a ``dot``, which XLA
     does not fuse with its operands, so the basis' cosines are computed once; the levels' calls share
     it by XLA's common-subexpression elimination). Multiply-and-sum per level let XLA fuse the basis
     into each level's kernel: 204 cosine elements per four-bar Newton iteration against 76."""
@@ -368,8 +388,10 @@ def _jet_level_jvp(level, primals, tangents):
     dd, _, drows = tangents  # basis is a function of phi0 = stop_gradient(phi): its tangent is zero
     out = _jet_level(level, d, basis, rows)
     tan = jnp.zeros_like(out)
-    if type(drows) is not SymbolicZero:
-        tan = tan + _levels_product(basis, drows)[..., 3 * level : 3 * level + 3]
+    group = 0 if level < FIELD_LEVELS else 1
+    if type(drows[group]) is not SymbolicZero:
+        # the same product with the links' tangents of the level's group (the other group is not read)
+        tan = tan + _level_of(level, basis, (drows[0], rows[1]) if group == 0 else (rows[0], drows[1]))
     if type(dd) is not SymbolicZero and level + 1 < SERIES_LEVELS:
         tan = tan + _jet_level(level + 1, d, basis, rows) * jnp.asarray(dd)[..., None]
     return out, tan

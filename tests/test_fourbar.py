@@ -2,6 +2,7 @@
 
 import functools
 import math
+import re
 
 import jax
 import jax.numpy as jnp
@@ -345,3 +346,46 @@ def test_series_params_replace_recomputes_the_coefficients():
     want = fourbar.knee_series_table(fourbar.knee_series_levels(fourbar.plain_params(q)))
     np.testing.assert_allclose(q.knee_coeffs, want, atol=0)
     assert float(jnp.max(jnp.abs(q.knee_coeffs - p.knee_coeffs))) > 1e-6
+
+
+def _gather_widths(hlo: str) -> set[tuple[int, ...]]:
+    """Slice sizes of the (dynamic-)slices and gathers that read the knee table in an optimized HLO text."""
+    sizes = re.findall(r"(?:dynamic_)?slice_sizes=\{([\d,]+)\}", hlo)
+    return {tuple(int(x) for x in s.split(",")) for s in sizes}
+
+
+def test_a_simulation_gathers_only_the_field_levels_of_the_knee_table():
+    """The field and its stiff Jacobian read the knee table's first FIELD_LEVELS levels (9 of 15 columns
+    per row: the mass matrix and the velocity terms need the map and two derivatives), for one walker
+    and under ``vmap``; a derivative of the field in q (implicit gradients) reads the rest too, and that
+    derivative equals central differences."""
+    from jaxwalk import walker
+    from jaxwalk.initial import initial_state
+    from jaxwalk.params import WalkerConfig
+
+    p0 = presets.default_params(-1.0)
+    p, cfg = fourbar.with_knee_series(p0), WalkerConfig(knee="fourbar")
+    s0 = initial_state(p0, "fourbar")
+    lo = 3 * fourbar.FIELD_LEVELS
+    hi = 3 * (fourbar.SERIES_LEVELS - fourbar.FIELD_LEVELS)
+    row = lambda n: (1, fourbar.PIECE_TERMS, n)  # noqa: E731  one piece's rows of n columns
+
+    def widths(f, *args):
+        return _gather_widths(jax.jit(f).lower(*args).compile().as_text())
+
+    field = lambda q, qd: walker.field_and_jacobian(q, qd, p, cfg)[::2]  # noqa: E731
+    single = widths(field, s0.q, s0.qd)
+    batch = jnp.broadcast_to(s0.q, (8, 6)) + 1e-3 * jnp.arange(8.0)[:, None]
+    batched = widths(jax.vmap(field), batch, jnp.broadcast_to(s0.qd, (8, 6)))
+    for got in (single, batched):
+        assert row(lo) in got, got
+        assert row(hi) not in got, got
+
+    acc = lambda q: walker.acceleration(q, s0.qd, p, cfg)[0]  # noqa: E731
+    assert row(hi) in widths(jax.jacfwd(acc), s0.q)
+    jac = np.asarray(jax.jacfwd(acc)(s0.q))
+    step = 1e-6
+    for k in range(6):
+        dq = jnp.zeros(6).at[k].set(step)
+        fd = (np.asarray(acc(s0.q + dq)) - np.asarray(acc(s0.q - dq))) / (2 * step)
+        np.testing.assert_allclose(jac[:, k], fd, rtol=1e-6, atol=1e-4 * np.max(np.abs(jac)))
