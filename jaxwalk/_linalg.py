@@ -54,6 +54,44 @@ def gauss_jordan_solve(a, b):
     return m[:, 0] if vec else m
 
 
+def complex_gauss_jordan_inverse(ar, ai):
+    """The inverse of the complex (n, n) matrix ``ar + i ai`` as ``(real, imaginary)`` parts, by
+    :func:`gauss_jordan_solve`'s elimination (partial pivoting on |entry|^2) in real arithmetic.
+
+    For the Newton matrix under ``vmap`` (:func:`jaxwalk.integrator.newton_inverse`): the real 2n x 2n
+    matrix it stands for takes 2n pivots over 4n columns, this n pivots over 2n complex columns (XLA's
+    cost analysis, vmap 256, n = 6: 8.3e3 flops per matrix against 1.8e4 for the real 12 x 12). Real and
+    imaginary parts are separate arrays: elementwise across a batch. Accuracy as
+    :func:`gauss_jordan_solve`'s (residual ~1e-15 relative to entries of 1, 8e-10 to entries of 1e6:
+    the update of a row by differences rounds at the pivot's size; plenty for a Newton matrix). A
+    singular matrix gives non-finite entries.
+    """
+    n = ar.shape[-1]
+    if ar.shape != (n, n) or ai.shape != (n, n):
+        raise ValueError(f"complex inverse: need two (n, n) parts, got {ar.shape} and {ai.shape}")
+    rows = jax.lax.iota(jnp.int32, n)
+    eye = (rows[:, None] == rows[None, :]).astype(ar.dtype)
+    mr = jnp.concatenate([ar, eye], axis=1)
+    mi = jnp.concatenate([ai, jnp.zeros_like(eye)], axis=1)
+    for k in range(n):
+        e_k = (rows == k).astype(mr.dtype)
+        col = jnp.where(rows >= k, mr[:, 0] ** 2 + mi[:, 0] ** 2, -1.0)
+        e_p = (rows == jnp.argmax(col)).astype(mr.dtype)
+        pr, pi = jnp.sum(e_p[:, None] * mr, axis=0), jnp.sum(e_p[:, None] * mi, axis=0)
+        mr = mr + (e_k - e_p)[:, None] * (pr - mr[k])[None, :]
+        mi = mi + (e_k - e_p)[:, None] * (pi - mi[k])[None, :]
+        # the pivot row divided by its pivot c + i d: (a + i b) / (c + i d) = (a + i b)(c - i d) / |.|^2
+        c, d = pr[0], pi[0]
+        mag = c * c + d * d
+        rr = (pr[1:] * c + pi[1:] * d) / mag
+        ri = (pi[1:] * c - pr[1:] * d) / mag
+        # every other row minus its column-k entry times that row; row k becomes the divided row
+        fr, fi = (mr[:, 0] - e_k)[:, None], mi[:, 0][:, None]
+        mr = mr[:, 1:] - (fr * rr[None, :] - fi * ri[None, :])
+        mi = mi[:, 1:] - (fr * ri[None, :] + fi * rr[None, :])
+    return mr, mi
+
+
 #: one system of at most this size is solved by Gauss-Jordan too (the error filter's 6 x 6: 1.1 us against
 #: 2.7 us for LAPACK's solve in a ``fori_loop``; a 12 x 12 inverse 7.6-9.0 us against 6.5-7.8)
 GJ_SINGLE_N = 8

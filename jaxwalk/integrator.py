@@ -83,15 +83,6 @@ def newton_matrix(kq, kv, h):
     return jnp.eye(2 * n, dtype=kq.dtype) - h**2 * jnp.kron(RADAU_RR, kq) - h * jnp.kron(RADAU_R, kv)
 
 
-def _newton_matrix_of_scalars(kq, kv, h):
-    """:func:`newton_matrix` with R's entries as Python scalars, built without array constants (which
-    :func:`_newton_inverse`'s ``custom_vmap`` body may not hold)."""
-    eye = jnp.eye(kq.shape[0], dtype=kq.dtype)
-    r, rr = RADAU_R.tolist(), RADAU_RR.tolist()
-    blocks = [[(i == j) * eye - h**2 * rr[i][j] * kq - h * r[i][j] * kv for j in range(2)] for i in range(2)]
-    return jnp.block(blocks)
-
-
 def newton_inverse(kq, kv, h):
     """The inverse of :func:`newton_matrix`, not differentiated (its inputs are ``stop_gradient``-ed).
 
@@ -99,22 +90,38 @@ def newton_inverse(kq, kv, h):
     ``P (x) B + conj(P) (x) conj(B)`` with ``B = I - (h lam)^2 K_q - h lam K_v``, so its inverse is
     ``2 Re(P (x) B^-1)``: one complex n x n LAPACK inverse instead of a real 2n x 2n one (5.2 against
     7.5 us for the walker's 12 x 12, in a ``fori_loop``; equal to 4e-16). Under ``vmap``, and for one
-    walker with small loops on (``JAXWALK_SMALL_LOOPS``, no LAPACK call), Gauss-Jordan of the real
-    matrix (:func:`jaxwalk._linalg.inverse`).
+    walker with small loops on (``JAXWALK_SMALL_LOOPS``, no LAPACK call), the same complex inverse by
+    Gauss-Jordan elimination in real arithmetic (:func:`jaxwalk._linalg.complex_gauss_jordan_inverse`:
+    vmap 256 in a ``fori_loop``: 0.98 against 2.42 us and 9.1e3 against 2.0e4 flops per walker for
+    Gauss-Jordan of the real 12 x 12; 256 walkers over 1 s 0.94x (pin) / 0.93x (four-bar) the time).
     """
     return _newton_inverse(*(jax.lax.stop_gradient(x) for x in (kq, kv, jnp.asarray(h, kq.dtype))))
+
+
+def _from_complex_inverse(xr, xi):
+    """``2 Re(P (x) X)`` for ``X = xr + i xi``: the real 2n x 2n inverse from the complex n x n one. P's
+    entries as Python scalars: no array constants in a custom_vmap body (under ``vmap`` a ``lax.cond``
+    around the call, the adaptive step's, batches them, which custom_vmap refuses)."""
+    p = [[complex(x) for x in row] for row in RADAU_P]
+    return jnp.block([[2.0 * (p[i][j].real * xr - p[i][j].imag * xi) for j in range(2)] for i in range(2)])
+
+
+def _gauss_jordan_newton_inverse(kq, kv, h):
+    """:func:`newton_inverse` by :func:`jaxwalk._linalg.complex_gauss_jordan_inverse` (no LAPACK call)."""
+    lam, lam2 = RADAU_LAM, RADAU_LAM**2
+    eye = jnp.eye(kq.shape[0], dtype=kq.dtype)
+    br = eye - h**2 * lam2.real * kq - h * lam.real * kv
+    bi = -(h**2) * lam2.imag * kq - h * lam.imag * kv
+    return _from_complex_inverse(*_linalg.complex_gauss_jordan_inverse(br, bi))
 
 
 @custom_vmap
 def _newton_inverse(kq, kv, h):
     if small_loops_active():
-        return _linalg.inverse(_newton_matrix_of_scalars(kq, kv, h))
+        return _gauss_jordan_newton_inverse(kq, kv, h)
     hl = h * RADAU_LAM
-    bi = jnp.linalg.inv(jnp.eye(kq.shape[0], dtype=kq.dtype) - hl**2 * kq - hl * kv)
-    # no array constants in this body (P's entries as Python scalars, the matrix's too): under
-    # ``vmap`` a ``lax.cond`` around the call (the adaptive step's) batches them, which custom_vmap refuses
-    p = [[complex(x) for x in row] for row in RADAU_P]
-    return jnp.block([[2.0 * jnp.real(p[i][j] * bi) for j in range(2)] for i in range(2)])
+    x = jnp.linalg.inv(jnp.eye(kq.shape[0], dtype=kq.dtype) - hl**2 * kq - hl * kv)
+    return _from_complex_inverse(jnp.real(x), jnp.imag(x))
 
 
 @_newton_inverse.def_vmap
@@ -125,7 +132,7 @@ def _newton_inverse_vmap(axis_size, in_batched, kq, kv, h):
         x if b else jnp.broadcast_to(x, (axis_size, *x.shape))
         for x, b in zip((kq, kv, h), in_batched, strict=True)
     )
-    return jax.vmap(lambda *x: _linalg.inverse(newton_matrix(*x)))(kq, kv, h), True
+    return jax.vmap(_gauss_jordan_newton_inverse)(kq, kv, h), True
 
 
 def stage_states(q0, v0, h, a):

@@ -122,10 +122,38 @@ def test_gauss_jordan_solve_matches_lapack_pivots_and_batches():
     )
 
 
+def test_complex_gauss_jordan_inverse_matches_numpy_pivots_and_batches():
+    """jaxwalk._linalg.complex_gauss_jordan_inverse against numpy's complex inverse: random matrices, a
+    zero leading entry (needs a row swap), a purely imaginary one, and vmapped; a singular matrix gives
+    non-finite entries; bad shapes a clear error."""
+    from jaxwalk import _linalg
+
+    inv = jax.jit(_linalg.complex_gauss_jordan_inverse)
+    rng = np.random.default_rng(5)
+
+    def check(a, xr, xi):
+        np.testing.assert_allclose(
+            np.asarray(xr) + 1j * np.asarray(xi), np.linalg.inv(a), rtol=SOLVE_RTOL, atol=1e-14
+        )
+
+    for n in (1, 3, 6):
+        a = rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n)) + n * np.eye(n)
+        check(a, *inv(a.real, a.imag))
+    swap = np.array([[0.0, 2.0j, 0.0], [1.0 + 1.0j, 0.0, 0.0], [0.0, 0.0, -3.0j]])
+    check(swap, *inv(swap.real, swap.imag))
+    many = rng.normal(size=(4, 6, 6)) + 1j * rng.normal(size=(4, 6, 6)) + 6 * np.eye(6)
+    xr, xi = jax.jit(jax.vmap(_linalg.complex_gauss_jordan_inverse))(many.real, many.imag)
+    for i in range(4):
+        check(many[i], xr[i], xi[i])
+    assert not np.all(np.isfinite(np.asarray(inv(np.ones((3, 3)), np.ones((3, 3)))[0])))
+    with pytest.raises(ValueError, match="complex inverse: need two"):
+        _linalg.complex_gauss_jordan_inverse(np.ones((3, 3)), np.ones((3, 2)))
+
+
 def test_newton_inverse_by_the_complex_transformation_equals_the_real_inverse():
-    """integrator.newton_inverse: for one walker 2 Re(P (x) B^-1) from one complex 6 x 6 inverse, under
-    vmap Gauss-Jordan of the real 12 x 12; both equal numpy's inverse of newton_matrix (stiff K_q as at
-    a contact: entries up to 1e6), and the projector P with lam reproduces R."""
+    """integrator.newton_inverse: 2 Re(P (x) B^-1) from one complex 6 x 6 inverse (LAPACK for one walker,
+    Gauss-Jordan in real arithmetic under vmap); both equal numpy's inverse of newton_matrix (stiff K_q
+    as at a contact: entries up to 1e6), and the projector P with lam reproduces R."""
     from jaxwalk.integrator import RADAU_LAM, RADAU_P, RADAU_R, newton_inverse, newton_matrix
 
     np.testing.assert_allclose(
