@@ -247,16 +247,19 @@ def _series_basis(phi):
 
 # The derivative levels as piecewise series for the simulations: KNEE_PIECES equal pieces of the series'
 # argument s in [-1, 1], on each a Chebyshev series of PIECE_TERMS terms in the local u in [-1, 1]
-# (interpolating the levels at the piece's Chebyshev nodes). Evaluating one is a table lookup, 16
-# cosines and a (16 x 15) product, where the whole range's series costs 64 cosines (XLA:CPU's f64 cos,
-# ~15 ns each: the basis was ~20 % of the four-bar acceleration, libm's cos 17 % of a four-bar walk's
-# time under perf) and a (64 x 15) product. Against that series on the assembly range (Table I knee):
-# 1.4e-14, 8e-15, 6e-15, 5e-13, 5e-11 for the map and its first four derivatives (the levels are
-# ~1-10). Local monomials evaluated by Horner ran as fast but made the four-bar periodic-gait solver's
-# compile 20 s longer (more operations per evaluation in a program that evaluates the field in many
-# places). The table is a fixed linear map of the levels, so it stays differentiable in the links.
-KNEE_PIECES = 32
-PIECE_TERMS = 16
+# (interpolating the levels at the piece's Chebyshev nodes). Evaluating one is a table lookup, 12
+# cosines and a (12 x 9) product for the field's levels (:func:`knee_lookup`), where the whole range's
+# series costs 64 cosines (XLA:CPU's f64 cos, ~15 ns each: the basis was ~20 % of the four-bar
+# acceleration, libm's cos 17 % of a four-bar walk's time under perf) and a (64 x 15) product. Against
+# that series on the assembly range (Table I knee): 7.5e-15, 5.1e-15, 7.8e-15, 1.2e-12, 1.7e-10 for the
+# map and its first four derivatives (the levels are ~1-10; 32 pieces of 16 terms: 1.4e-14, 8e-15,
+# 6e-15, 5e-13, 5e-11, for 0.86x / 0.88x the vmapped acceleration's time with a shared / batched table
+# and 0.95x a vmapped walk's, 21 rounds alternating; 64 pieces of 10 terms miss the tests' 1e-12 on the
+# second derivative). Local monomials evaluated by Horner ran as fast but made the four-bar periodic-gait
+# solver's compile 20 s longer (more operations per evaluation in a program that evaluates the field in
+# many places). The table is a fixed linear map of the levels, so it stays differentiable in the links.
+KNEE_PIECES = 64
+PIECE_TERMS = 12
 
 
 def _piece_matrix() -> np.ndarray:
