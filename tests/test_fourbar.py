@@ -370,22 +370,23 @@ def test_a_simulation_gathers_only_the_field_levels_of_the_knee_table():
     hi = 3 * (fourbar.SERIES_LEVELS - fourbar.FIELD_LEVELS)
     row = lambda n: (1, fourbar.PIECE_TERMS, n)  # noqa: E731  one piece's rows of n columns
 
-    def widths(f, *args):
-        return _gather_widths(jax.jit(f).lower(*args).compile().as_text())
+    def compiled(f, *args):
+        c = jax.jit(f).lower(*args).compile()
+        return c, _gather_widths(c.as_text())
 
     field = lambda q, qd: walker.field_and_jacobian(q, qd, p, cfg)[::2]  # noqa: E731
-    single = widths(field, s0.q, s0.qd)
-    batch = jnp.broadcast_to(s0.q, (8, 6)) + 1e-3 * jnp.arange(8.0)[:, None]
-    batched = widths(jax.vmap(field), batch, jnp.broadcast_to(s0.qd, (8, 6)))
+    _, single = compiled(field, s0.q, s0.qd)
+    step = 1e-6
+    ends = jnp.concatenate([s0.q + step * jnp.eye(6), s0.q - step * jnp.eye(6)])  # central differences
+    many, batched = compiled(jax.vmap(field), ends, jnp.broadcast_to(s0.qd, (12, 6)))
     for got in (single, batched):
         assert row(lo) in got, got
         assert row(hi) not in got, got
 
     acc = lambda q: walker.acceleration(q, s0.qd, p, cfg)[0]  # noqa: E731
-    assert row(hi) in widths(jax.jacfwd(acc), s0.q)
-    jac = np.asarray(jax.jacfwd(acc)(s0.q))
-    step = 1e-6
-    for k in range(6):
-        dq = jnp.zeros(6).at[k].set(step)
-        fd = (np.asarray(acc(s0.q + dq)) - np.asarray(acc(s0.q - dq))) / (2 * step)
-        np.testing.assert_allclose(jac[:, k], fd, rtol=1e-6, atol=1e-4 * np.max(np.abs(jac)))
+    jac_fn, widths = compiled(jax.jacfwd(acc), s0.q)
+    assert row(hi) in widths
+    jac = np.asarray(jac_fn(s0.q))
+    qdd = np.asarray(many(ends, jnp.broadcast_to(s0.qd, (12, 6)))[0])
+    fd = ((qdd[:6] - qdd[6:]) / (2 * step)).T  # column k: the central difference in q_k
+    np.testing.assert_allclose(jac, fd, rtol=1e-6, atol=1e-4 * np.max(np.abs(jac)))
