@@ -6,12 +6,13 @@ matrix, so under ``vmap`` a batch of B walkers makes B calls, one matrix after t
 (:func:`gauss_jordan_solve`: unrolled, a few fused operations per column), the elimination is
 elementwise across the batch, and XLA fuses and vectorises it. For a single walker it lets XLA compile
 the adaptive step loop as one function (a loop holding a LAPACK call never is; :mod:`jaxwalk._xla`).
-:func:`solve` and :func:`inverse` take Gauss-Jordan under ``vmap`` (``jax.custom_batching.custom_vmap``),
-for one system too where ``XLA_FLAGS`` sets a small-loop threshold (``JAXWALK_SMALL_LOOPS``), and
-:func:`solve` for one system of at most :data:`GJ_SINGLE_N` unknowns (where its few fused operations
-cost less than LAPACK's calls); LAPACK for one larger system otherwise (the default).
-They are for matrices whose derivatives are not wanted (the Newton matrix, the error filter): their
-inputs are ``stop_gradient``-ed (``custom_vmap`` has no derivative rules of its own).
+:func:`solve` takes Gauss-Jordan under ``vmap`` (``jax.custom_batching.custom_vmap``), for one system
+too where ``XLA_FLAGS`` sets a small-loop threshold (``JAXWALK_SMALL_LOOPS``) or it has at most
+:data:`GJ_SINGLE_N` unknowns (where its few fused operations cost less than LAPACK's calls); LAPACK for
+one larger system otherwise (the default). It is for matrices whose derivatives are not wanted (the error
+filter): its inputs are ``stop_gradient``-ed (``custom_vmap`` has no derivative rules of its own).
+:func:`complex_gauss_jordan_inverse` inverts the Newton matrix's complex form
+(:func:`jaxwalk.integrator.newton_inverse`, which chooses between it and LAPACK the same way).
 """
 
 from __future__ import annotations
@@ -114,22 +115,6 @@ def _solve_vmap(axis_size, in_batched, a, b):
     return jax.vmap(gauss_jordan_solve)(a, b), True
 
 
-def _gauss_jordan_inverse(a):
-    return gauss_jordan_solve(a, jnp.eye(a.shape[-1], dtype=a.dtype))
-
-
-@custom_vmap
-def _inverse(a):
-    return _gauss_jordan_inverse(a) if _small_loops() else jnp.linalg.inv(a)
-
-
-@_inverse.def_vmap
-def _inverse_vmap(axis_size, in_batched, a):
-    if not in_batched[0]:
-        return _inverse(a), False
-    return jax.vmap(_gauss_jordan_inverse)(a), True
-
-
 def solve(a, b):
     """``x`` with ``a x = b`` (a (n, n), b (n,) or (n, k)), not differentiated: :func:`gauss_jordan_solve`
     under ``vmap``, for one system of at most :data:`GJ_SINGLE_N` unknowns, and for any one system with
@@ -137,15 +122,6 @@ def solve(a, b):
     otherwise."""
     _check(a, b)
     return _solve(jax.lax.stop_gradient(a), jax.lax.stop_gradient(b))
-
-
-def inverse(a):
-    """``a^-1`` of an (n, n) matrix, not differentiated (for many solves with one matrix: a product
-    each): :func:`gauss_jordan_solve` of the identity under ``vmap`` or with small loops on, LAPACK for
-    one matrix otherwise (see :func:`solve`)."""
-    if a.ndim != 2 or a.shape[0] != a.shape[1]:
-        raise ValueError(f"inverse: need an (n, n) matrix, got shape {a.shape}")
-    return _inverse(jax.lax.stop_gradient(a))
 
 
 def _check(a, b):

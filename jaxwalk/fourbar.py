@@ -341,8 +341,9 @@ def knee_lookup(phi, levels):
     in two groups: ``(levels 0 .. FIELD_LEVELS - 1, the rest)``, (..., n, 3 FIELD_LEVELS) and
     (..., n, 3 (SERIES_LEVELS - FIELD_LEVELS)), so that level ``l < FIELD_LEVELS`` is
     ``basis @ rows[0][..., 3 l : 3 l + 3]``. A simulation's field reads the first group only, so the
-    second is never gathered there (vmap 256: the four-bar acceleration 1.12 against 1.59 us per walker
-    with all levels in one group); derivatives of the field (implicit gradients) read both.
+    second is never gathered there (vmap 256, in one process against one group of all levels: the
+    four-bar acceleration 0.87x / 0.90x the time with a shared / batched table, 256 walkers 0.91x);
+    derivatives of the field (implicit gradients) read both.
     Computed once per angle and shared by every derivative taken there (:func:`knee_curve_jet`). Not
     differentiated in ``phi`` (the phi-derivatives come from the levels): the pieces' local ``arccos``
     has a singular derivative at each piece's ends. Derivatives in ``levels`` (the links b1..b4) pass

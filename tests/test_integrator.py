@@ -87,8 +87,6 @@ def test_gauss_jordan_solve_matches_lapack_pivots_and_batches():
     assert not np.all(np.isfinite(gj(np.ones((3, 3)), np.ones(3))))
     with pytest.raises(ValueError, match="solve: need a"):
         _linalg.solve(np.ones((3, 2)), np.ones(3))
-    with pytest.raises(ValueError, match="inverse: need an"):
-        _linalg.inverse(np.ones(3))
 
     A, B = rng.normal(size=(5, 12, 12)) + 12 * np.eye(12), rng.normal(size=(5, 12))
 
@@ -98,20 +96,14 @@ def test_gauss_jordan_solve_matches_lapack_pivots_and_batches():
     # one system: LAPACK (the default), Gauss-Jordan with JAXWALK_SMALL_LOOPS (tests/test_xla.py)
     one = 0 if _linalg._small_loops() else 1
     assert min(lapack_calls(_linalg.solve, A[0], B[0]), 1) == one
-    assert min(lapack_calls(_linalg.inverse, A[0]), 1) == one
     assert lapack_calls(jax.vmap(_linalg.solve), A, B) == 0
     assert lapack_calls(jax.vmap(_linalg.solve, in_axes=(None, 0)), A[0], B) == 0
-    assert lapack_calls(jax.vmap(_linalg.inverse), A) == 0
     np.testing.assert_allclose(
         jax.jit(jax.vmap(_linalg.solve))(A, B),
         np.linalg.solve(A, B[..., None])[..., 0],
         rtol=SOLVE_RTOL,
         atol=1e-14,
     )
-    np.testing.assert_allclose(
-        jax.jit(jax.vmap(_linalg.inverse))(A), np.linalg.inv(A), rtol=SOLVE_RTOL, atol=1e-14
-    )
-    np.testing.assert_allclose(_linalg.inverse(A[0]), np.linalg.inv(A[0]), rtol=SOLVE_RTOL, atol=1e-14)
     # one small system (the error filter's 6 x 6): Gauss-Jordan, cheaper than LAPACK's calls there
     assert lapack_calls(_linalg.solve, A[0, :6, :6], B[0, :6]) == 0
     np.testing.assert_allclose(
@@ -166,6 +158,8 @@ def test_newton_inverse_by_the_complex_transformation_equals_the_real_inverse():
     want = np.linalg.inv(np.asarray(jax.vmap(newton_matrix)(kq, kv, h)))
     single = np.stack([jax.jit(newton_inverse)(kq[i], kv[i], h[i]) for i in range(4)])
     batched = jax.jit(jax.vmap(newton_inverse))(kq, kv, h)
+    # one walker: LAPACK (by default; tests/test_xla.py for small loops), a batch: Gauss-Jordan
+    assert jax.jit(jax.vmap(newton_inverse)).lower(kq, kv, h).as_text().count("lapack") == 0
     for got in (single, batched):
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
 

@@ -73,20 +73,23 @@ def test_small_loops_take_gauss_jordan_for_one_walker(monkeypatch):
     import numpy as np
 
     from jaxwalk import _linalg
+    from jaxwalk.integrator import newton_inverse, newton_matrix
 
     rng = np.random.default_rng(1)
     a, b = rng.normal(size=(12, 12)) + 12 * np.eye(12), rng.normal(size=12)
+    kq, kv, h = 1e4 * rng.normal(size=(6, 6)), 1e2 * rng.normal(size=(6, 6)), 0.004
 
     def lapack(f, *x):  # a new function each time: jit's trace cache must not answer
         return jax.jit(lambda *y: f(*y)).lower(*x).as_text().count("lapack")
 
     monkeypatch.setenv("XLA_FLAGS", SMALL_OFF)  # off (read when tracing)
-    assert lapack(_linalg.solve, a, b) > 0 and lapack(_linalg.inverse, a) > 0
+    assert lapack(_linalg.solve, a, b) > 0 and lapack(newton_inverse, kq, kv, h) > 0
     monkeypatch.setenv("XLA_FLAGS", SMALL)
-    assert lapack(_linalg.solve, a, b) == 0 and lapack(_linalg.inverse, a) == 0
+    assert lapack(_linalg.solve, a, b) == 0 and lapack(newton_inverse, kq, kv, h) == 0
     np.testing.assert_allclose(jax.jit(lambda *y: _linalg.solve(*y))(a, b), np.linalg.solve(a, b), rtol=1e-12)
+    want = np.linalg.inv(np.asarray(newton_matrix(kq, kv, h)))
     np.testing.assert_allclose(
-        jax.jit(lambda y: _linalg.inverse(y))(a), np.linalg.inv(a), rtol=1e-12, atol=1e-15
+        jax.jit(lambda *y: newton_inverse(*y))(kq, kv, h), want, rtol=1e-9, atol=1e-12 * np.abs(want).max()
     )
 
 
