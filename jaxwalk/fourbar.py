@@ -254,10 +254,11 @@ def _series_basis(phi):
 # that series on the assembly range (Table I knee): 7.5e-15, 5.1e-15, 7.8e-15, 1.2e-12, 1.7e-10 for the
 # map and its first four derivatives (the levels are ~1-10; 32 pieces of 16 terms: 1.4e-14, 8e-15,
 # 6e-15, 5e-13, 5e-11, for 0.86x / 0.88x the vmapped acceleration's time with a shared / batched table
-# and 0.95x a vmapped walk's, 21 rounds alternating; 64 pieces of 10 terms miss the tests' 1e-12 on the
-# second derivative). Local monomials evaluated by Horner ran as fast but made the four-bar periodic-gait
-# solver's compile 20 s longer (more operations per evaluation in a program that evaluates the field in
-# many places). The table is a fixed linear map of the levels, so it stays differentiable in the links.
+# and 0.95x a vmapped walk's, 21 rounds alternating; 64 pieces of 10 terms and 48 of 12 miss the tests'
+# 1e-11 on the third derivative). Local monomials evaluated by Horner ran as fast but made the four-bar
+# periodic-gait solver's compile 20 s longer (more operations per evaluation in a program that evaluates
+# the field in many places). The table is a fixed linear map of the levels, so it stays differentiable in
+# the links.
 KNEE_PIECES = 64
 PIECE_TERMS = 12
 
