@@ -105,14 +105,19 @@ def _solve(a, b):
     return jnp.linalg.solve(a, b)
 
 
+def broadcast_unbatched(axis_size: int, in_batched, *xs) -> tuple:
+    """A ``custom_vmap`` rule's arguments with the unbatched ones broadcast to the batch axis."""
+    return tuple(
+        x if b else jnp.broadcast_to(x, (axis_size, *jnp.shape(x)))
+        for x, b in zip(xs, in_batched, strict=True)
+    )
+
+
 @_solve.def_vmap
 def _solve_vmap(axis_size, in_batched, a, b):
     if not any(in_batched):
         return _solve(a, b), False
-    a_bat, b_bat = in_batched
-    a = a if a_bat else jnp.broadcast_to(a, (axis_size, *a.shape))
-    b = b if b_bat else jnp.broadcast_to(b, (axis_size, *b.shape))
-    return jax.vmap(gauss_jordan_solve)(a, b), True
+    return jax.vmap(gauss_jordan_solve)(*broadcast_unbatched(axis_size, in_batched, a, b)), True
 
 
 def solve(a, b):

@@ -106,21 +106,23 @@ def _from_complex_inverse(xr, xi):
     return jnp.block([[2.0 * (p[i][j].real * xr - p[i][j].imag * xi) for j in range(2)] for i in range(2)])
 
 
+def _complex_block(kq, kv, h):
+    """``B = I - (h lam)^2 K_q - h lam K_v`` (complex n x n), whose inverse :func:`newton_inverse` takes."""
+    hl = h * RADAU_LAM
+    return jnp.eye(kq.shape[0], dtype=kq.dtype) - hl**2 * kq - hl * kv
+
+
 def _gauss_jordan_newton_inverse(kq, kv, h):
     """:func:`newton_inverse` by :func:`jaxwalk._linalg.complex_gauss_jordan_inverse` (no LAPACK call)."""
-    lam, lam2 = RADAU_LAM, RADAU_LAM**2
-    eye = jnp.eye(kq.shape[0], dtype=kq.dtype)
-    br = eye - h**2 * lam2.real * kq - h * lam.real * kv
-    bi = -(h**2) * lam2.imag * kq - h * lam.imag * kv
-    return _from_complex_inverse(*_linalg.complex_gauss_jordan_inverse(br, bi))
+    b = _complex_block(kq, kv, h)
+    return _from_complex_inverse(*_linalg.complex_gauss_jordan_inverse(jnp.real(b), jnp.imag(b)))
 
 
 @custom_vmap
 def _newton_inverse(kq, kv, h):
     if small_loops_active():
         return _gauss_jordan_newton_inverse(kq, kv, h)
-    hl = h * RADAU_LAM
-    x = jnp.linalg.inv(jnp.eye(kq.shape[0], dtype=kq.dtype) - hl**2 * kq - hl * kv)
+    x = jnp.linalg.inv(_complex_block(kq, kv, h))
     return _from_complex_inverse(jnp.real(x), jnp.imag(x))
 
 
@@ -128,11 +130,9 @@ def _newton_inverse(kq, kv, h):
 def _newton_inverse_vmap(axis_size, in_batched, kq, kv, h):
     if not any(in_batched):
         return _newton_inverse(kq, kv, h), False
-    kq, kv, h = (
-        x if b else jnp.broadcast_to(x, (axis_size, *x.shape))
-        for x, b in zip((kq, kv, h), in_batched, strict=True)
-    )
-    return jax.vmap(_gauss_jordan_newton_inverse)(kq, kv, h), True
+    return jax.vmap(_gauss_jordan_newton_inverse)(
+        *_linalg.broadcast_unbatched(axis_size, in_batched, kq, kv, h)
+    ), True
 
 
 def stage_states(q0, v0, h, a):
