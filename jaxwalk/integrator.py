@@ -92,7 +92,7 @@ def newton_inverse(kq, kv, h):
     7.5 us for the walker's 12 x 12, in a ``fori_loop``; equal to 4e-16). Under ``vmap``, and for one
     walker with small loops on (``JAXWALK_SMALL_LOOPS``, no LAPACK call), the same complex inverse by
     Gauss-Jordan elimination in real arithmetic (:func:`jaxwalk._linalg.complex_gauss_jordan_inverse`:
-    vmap 256 in a ``fori_loop``: 0.98 against 2.42 us and 9.1e3 against 2.0e4 flops per walker for
+    vmap 256 in a ``fori_loop``: 0.98 against 2.42 us and 9.4e3 against 2.0e4 flops per walker for
     Gauss-Jordan of the real 12 x 12; 256 walkers over 1 s 0.94x (pin) / 0.93x (four-bar) the time).
     """
     return _newton_inverse(*(jax.lax.stop_gradient(x) for x in (kq, kv, jnp.asarray(h, kq.dtype))))
