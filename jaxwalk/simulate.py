@@ -15,6 +15,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_batching import custom_vmap
 
 from jaxwalk import _linalg, contact
 from jaxwalk.fourbar import with_knee_series
@@ -340,7 +341,9 @@ SAMPLES_PER_WINDOW = 50
 #: (steps sit on a grid, so a step size repeats, e.g. at ``dt_max`` in swing) instead of a new Jacobian
 #: and inverse (13.6 us in a ``fori_loop`` against 23 us for a whole attempted pin step, before). 10 s
 #: pin walks: 40 % of the steps keep the matrix, at 2.2 Newton iterations; 20 s walks 0.86-0.90x the
-#: time (four-bar 0.88-0.92x); no change under ``vmap``, where ``lax.cond`` runs both branches
+#: time (four-bar 0.88-0.92x). Under ``vmap`` a batch builds no new matrix in the steps where every
+#: member keeps its own (:func:`_kept_or_new_newton`): 20 % of a batch of 64 pin walkers' loop
+#: iterations over 1 s (37 % of its member steps keep a matrix)
 REUSE_ITERS = 2
 
 
@@ -403,7 +406,46 @@ def _extrapolated_guess(s: State, pv: State, h):
     return s.a[-1][None] + (ratio * jnp.asarray(RADAU_C))[:, None] * slope[None]
 
 
-def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, hp, hist, t_stop):
+def _kept_or_new_newton(p: WalkerParams, config: WalkerConfig, s: State, h, keep, kept):
+    """The adaptive step's Newton matrix (inverse, K_q, K_v): ``kept`` where ``keep``, else new
+    (:func:`_predicted_newton`). Not differentiated (the inputs are ``stop_gradient``-ed).
+
+    One walker: a ``lax.cond``, so a kept matrix skips the Jacobian and the inverse. Under ``vmap`` a
+    ``lax.cond`` on a batched predicate runs both branches for every member; here the batch builds new
+    matrices (for all its members, each then selected) only when one of them needs one, and none when
+    every member keeps its own (``keep`` is also true for a member whose loop has stopped, which
+    :func:`simulate_adaptive`'s batched ``while_loop`` discards anyway).
+    """
+
+    def new(p, s, h):
+        lu, (kq, kv) = _predicted_newton(p, config, s, h, inverse=True)
+        return lu, kq, kv
+
+    @custom_vmap
+    def pick(keep, kept, p, s, h):
+        return jax.lax.cond(keep, lambda: kept, lambda: new(p, s, h))
+
+    @pick.def_vmap
+    def _pick_vmap(axis_size, in_batched, keep, kept, p, s, h):
+        axes = jax.tree.map(lambda b: 0 if b else None, in_batched[2:])
+        keep = keep if in_batched[0] else jnp.broadcast_to(keep, (axis_size,))
+        kept = jax.tree.map(
+            lambda x, b: x if b else jnp.broadcast_to(x, (axis_size, *x.shape)), kept, in_batched[1]
+        )
+
+        def some_new():
+            fresh = jax.vmap(new, in_axes=axes, axis_size=axis_size)(p, s, h)
+            sel = lambda k, f: jnp.where(keep.reshape((-1,) + (1,) * (k.ndim - 1)), k, f)  # noqa: E731
+            return jax.tree.map(sel, kept, fresh)
+
+        out = jax.lax.cond(jnp.all(keep), lambda: kept, some_new)
+        return out, jax.tree.map(lambda _: True, out)
+
+    sg = jax.lax.stop_gradient
+    return pick(keep, sg(kept), sg(p), sg(s), sg(h))
+
+
+def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, hp, hist, t_stop, active=True):
     """One attempted adaptive Radau step from ``s``; no step ends after ``t_stop`` (the horizon's end).
 
     Steps do not land on output times: :func:`simulate_adaptive` interpolates the output between ``pv``
@@ -419,6 +461,8 @@ def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, h
     The Newton matrix (and the filter's K_q, K_v) is the last step's when that step kept it
     (:data:`REUSE_ITERS`) and this step has its size, else new at the predicted step end; a kept matrix
     whose Newton fails rejects the step and retries the same size with a new one, without the ceiling.
+    ``active``: false for a member of a batched loop that has stopped (its step is discarded), so that
+    it never asks the batch for a new Newton matrix (:func:`_kept_or_new_newton`).
     Newton starts from :func:`_extrapolated_guess`
     and stops once converged to ``config.newton_tol`` (``radau_step``'s ``estimate``), not at 1e-10:
     its error then is 1e-6 of the accelerations, far below the local error the step is held to.
@@ -429,13 +473,8 @@ def _adaptive_step(p: WalkerParams, config: WalkerConfig, s: State, pv: State, h
     h_acc, e_acc, h_cap, (lu_c, kq_c, kv_c, h_c, ok_c) = hist
     hh = jnp.clip(jnp.minimum(hp, t_stop - s.t), 0.0, p.dt_max)
     reuse = ok_c & (hh == h_c)
-
-    def fresh(_):
-        lu, (kq, kv) = _predicted_newton(p, config, s, hh, inverse=True)
-        return lu, kq, kv
-
-    # ``lax.cond``: a single walker skips the Jacobian and inverse; under vmap both branches run
-    lu, kq, kv = jax.lax.cond(reuse, lambda _: (lu_c, kq_c, kv_c), fresh, None)
+    keep = reuse | ~jnp.asarray(active, bool)
+    lu, kq, kv = _kept_or_new_newton(p, config, s, hh, keep, (lu_c, kq_c, kv_c))
     guess = dataclasses.replace(s, a=_extrapolated_guess(s, pv, hh))
     newton = dict(stop_tol=config.newton_tol, estimate=True)
     q1, v1, _, diss, nerr, fm, a, vs, its = _advance(p, config, guess, hh, lu, config.newton_iters, **newton)
@@ -675,7 +714,11 @@ def simulate_adaptive(
 
         def body(c):
             st, prev, h, hist, k, (emax, fmax, n, nrej), buf = c
-            new, pv, h_next, hist, e, f, accept = _adaptive_step(params, config, st, prev, h, hist, t_stop)
+            # ``active``: the loop's own test, for the batched Newton matrix (:func:`_kept_or_new_newton`)
+            active = alive(st) & (k < k_hi)
+            new, pv, h_next, hist, e, f, accept = _adaptive_step(
+                params, config, st, prev, h, hist, t_stop, active
+            )
             n = n + 1
             over = (n >= config.max_steps_per_output) & (new.t < t_out(k) - 1e-12)
             flag = jnp.where(over, MAX_STEPS, 0).astype(jnp.int32)

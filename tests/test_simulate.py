@@ -186,6 +186,32 @@ def test_an_adaptive_step_reuses_the_last_newton_matrix_and_retries_a_stale_one_
     assert not bool(hist3[3][4])  # and a new matrix for it
 
 
+def test_a_batch_builds_newton_matrices_only_for_members_that_do_not_keep_theirs():
+    """Under ``vmap`` the adaptive step's Newton matrix (inverse, K_q, K_v) is each member's kept one
+    where it keeps it and a new one (the single call's) where not; a batch where every member keeps
+    its own builds none (the compiled program holds a conditional on the whole batch, not a select
+    of both branches only)."""
+    import importlib
+
+    sim = importlib.import_module("jaxwalk.simulate")
+    p, cfg = default_params(), WalkerConfig(knee="pin")
+    st = sim._with_stage_guess(p, cfg, initial_state(p, "pin"))
+    h = jnp.asarray(p.dt_max)
+    one = jax.jit(lambda keep, kept: sim._kept_or_new_newton(p, cfg, st, h, keep, kept))
+    fresh = one(False, tuple(jnp.zeros(s) for s in ((12, 12), (6, 6), (6, 6))))
+    kept = tuple(jnp.stack([x + 1.0, x + 2.0, x + 3.0]) for x in fresh)  # three members' own matrices
+    batched = jax.jit(jax.vmap(lambda keep, k: sim._kept_or_new_newton(p, cfg, st, h, keep, k)))
+    out = batched(jnp.array([True, False, True]), kept)
+    for o, k, f in zip(out, kept, fresh, strict=True):
+        np.testing.assert_array_equal(o[0], k[0])
+        np.testing.assert_array_equal(o[2], k[2])
+        np.testing.assert_allclose(o[1], f, rtol=1e-12, atol=1e-12)
+    for o, k in zip(batched(jnp.ones(3, bool), kept), kept, strict=True):
+        np.testing.assert_array_equal(o, k)
+    hlo = batched.lower(jnp.ones(3, bool), kept).as_text()
+    assert "stablehlo.case" in hlo or "stablehlo.if" in hlo
+
+
 def test_adaptive_samples_do_not_change_the_steps_and_several_fit_in_one_step():
     """Samples are written as the steps pass them: a 0.02 ms output grid (up to 250 samples per step in
     free swing) takes the same steps as the 10 ms one, and its every 500th sample is the 10 ms run's. Its
