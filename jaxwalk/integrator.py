@@ -151,12 +151,22 @@ def _tangent_solve(g, y):
 
 
 def radau_step(
-    acc_fn, q0, v0, h, a_guess, lu, iters: int, stop_tol=STOP_TOL, estimate: bool = False, count: bool = False
+    acc_fn,
+    q0,
+    v0,
+    h,
+    a_guess,
+    lu,
+    iters: int,
+    stop_tol=STOP_TOL,
+    estimate: bool = False,
+    count: bool = False,
+    has_aux: bool = False,
 ):
     """One Radau IIA step.
 
     Args:
-        acc_fn: ``a(q, v) -> qdd`` (pure, jittable).
+        acc_fn: ``a(q, v) -> qdd`` (pure, jittable); with ``has_aux``, ``(q, v) -> (qdd, aux)``.
         q0, v0: state at the step's start, shape (n,).
         h: step size [s].
         a_guess: initial guess for the stage accelerations, shape (2, n).
@@ -175,56 +185,70 @@ def radau_step(
             than at 1e-10, and a step that will fail fails early (10 s walks: Newton iterations 19669
             -> 8791 pin, 19787 -> 8326 four-bar, with the extrapolated guess of the adaptive step).
         count: static; also return the iterations Newton took (``iters`` where it gave up; a float).
+        has_aux: static; also return ``aux`` at both stages (leading axis 2) from Newton's last
+            evaluation of the field, at the iterate before its last update (within Newton's error of
+            the converged stages; not differentiated: zero tangents).
     Returns:
         (q1, v1, stage accelerations (2, n), stage positions (2, n), stage velocities (2, n),
-        newton_err: the error measure above[, iterations with ``count``]).
+        newton_err: the error measure above[, iterations with ``count``][, aux with ``has_aux``]).
     """
     n = q0.shape[0]
 
-    def residual(a):
+    def field(a):
         qs, vs = stage_states(q0, v0, h, a)
-        return a - jax.vmap(acc_fn)(qs, vs)
+        out = jax.vmap(acc_fn)(qs, vs)
+        return out if has_aux else (out, None)
+
+    def residual(a):
+        return a - field(a)[0]
 
     def solve(f, a_init):
         # at most ``iters`` iterations; stops early once the update is below STOP_TOL (a while_loop:
         # under vmap it runs until every member has stopped, so a batch costs its slowest member)
         def update(a):
-            r = f(a).reshape(2 * n)
+            # the field's aux from the same evaluation (``has_aux``; f is ``residual`` at primal values)
+            qdd, aux = field(a)
+            r = (a - qdd).reshape(2 * n)
             if callable(lu):
                 qs, vs = stage_states(q0, v0, h, a)
                 fac = newton_lu(lu, qs[-1], vs[-1], h)
             else:
                 fac = lu
             if isinstance(fac, tuple):  # LU factors and pivots
-                return lu_solve(fac, r).reshape(2, n)
-            return jnp.sum(fac * r[None, :], axis=1).reshape(2, n)  # the inverse (a fused product)
+                return lu_solve(fac, r).reshape(2, n), aux
+            return jnp.sum(fac * r[None, :], axis=1).reshape(2, n), aux  # the inverse (a fused product)
 
         def rel(da, a):
             return jnp.max(jnp.abs(da)) / (1.0 + jnp.max(jnp.abs(a)))
 
         def cond(carry):
-            i, _, err, _ = carry
+            i, _, err, _, _ = carry
             return (i < iters) & (err > stop_tol)
 
         def body(carry):
-            i, a, _, last = carry
-            da = update(a)
+            i, a, _, last, _ = carry
+            da, aux = update(a)
             a = a - da
             r = rel(da, a)
             if not estimate:
-                return i + 1, a, r, r
+                return i + 1, a, r, r, aux
             theta = r / last  # last = inf at the first iteration: theta = 0, err = r
             contracting = theta < 1.0
             err = jnp.where(contracting & (i > 0), theta / (1.0 - theta) * r, r)
             left = iters - i - 1
             final = r * theta**left / jnp.maximum(1.0 - theta, 1e-3)
             hopeless = (i > 0) & (err > stop_tol) & (~contracting | (final > GIVE_UP_FACTOR * stop_tol))
-            return jnp.where(hopeless, iters, i + 1), a, err, r
+            return jnp.where(hopeless, iters, i + 1), a, err, r, aux
 
         inf = jnp.asarray(jnp.inf, a_init.dtype)
-        i, a, err, _ = jax.lax.while_loop(cond, body, (0, a_init, inf, inf))
-        return a, (err, i.astype(err.dtype))  # aux: float (custom_root's JVP gives aux tangents)
+        aux0 = None
+        if has_aux:  # zeros shaped as the aux of both stages (never returned: Newton iterates at least once)
+            one = jax.eval_shape(acc_fn, q0, v0)[1]
+            aux0 = jax.tree.map(lambda x: jnp.zeros((2, *x.shape), x.dtype), one)
+        i, a, err, _, aux = jax.lax.while_loop(cond, body, (0, a_init, inf, inf, aux0))
+        # custom_root's aux: floats (its JVP gives them tangents), the field's aux among them
+        return a, (err, i.astype(err.dtype), aux)
 
-    a, (err, i) = jax.lax.custom_root(residual, a_guess, solve, _tangent_solve, has_aux=True)
+    a, (err, i, aux) = jax.lax.custom_root(residual, a_guess, solve, _tangent_solve, has_aux=True)
     qs, vs = stage_states(q0, v0, h, a)
-    return (qs[-1], vs[-1], a, qs, vs, err) + ((i,) if count else ())
+    return (qs[-1], vs[-1], a, qs, vs, err) + ((i,) if count else ()) + ((aux,) if has_aux else ())

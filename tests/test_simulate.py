@@ -186,6 +186,45 @@ def test_an_adaptive_step_reuses_the_last_newton_matrix_and_retries_a_stale_one_
     assert not bool(hist3[3][4])  # and a new matrix for it
 
 
+def test_an_adaptive_steps_forces_are_newtons_last_and_differentiate_as_the_converged_ones():
+    """The adaptive step's dissipated energy and normal-force peak come from Newton's last evaluation of
+    the field (at the iterate before its last update): within 1e-4 relative of the forces re-evaluated
+    at the converged stages, 20 ms after the initial heel strike (a foot loaded); their forward-mode
+    derivative (here along the velocity) is exactly the converged stages' (the stage accelerations'
+    implicit tangent chained through the forces)."""
+    import importlib
+
+    from jaxwalk.integrator import RADAU_B, stage_states
+
+    sim = importlib.import_module("jaxwalk.simulate")
+    p, cfg = default_params(), WalkerConfig(knee="pin")
+    # the state of test_a_newton_failure_caps_the_next_steps (one compiled program of simulate_steps)
+    st = sim._with_stage_guess(p, cfg, simulate_steps(p, initial_state(p, "pin"), cfg, 4, 50).final)
+    h = 0.25 * p.dt_max  # where the default Newton converges there
+    inv = sim._predicted_newton(p, cfg, st, h, inverse=True)[0]
+
+    def step(qd):
+        s = dataclasses.replace(st, qd=qd)
+        return sim._advance(p, cfg, s, h, inv, cfg.newton_iters, stop_tol=cfg.newton_tol, estimate=True)
+
+    def converged(qd):
+        out = step(qd)
+        qs, vs = stage_states(st.q, qd, h, out[6])
+        p_diss, grf_n = jax.vmap(lambda q, v: sim._stage_forces(p, cfg, q, v))(qs, vs)
+        return out[3], st.dissipated + h * jnp.sum(RADAU_B * p_diss), out[5], jnp.max(grf_n, axis=0), p_diss
+
+    diss, diss_c, fmax, fmax_c, p_diss = jax.jit(converged)(st.qd)
+    assert float(step(st.qd)[4]) <= cfg.newton_tol and float(jnp.max(fmax)) > 10.0
+    np.testing.assert_allclose(fmax, fmax_c, rtol=1e-4)
+    assert abs(float(diss - diss_c)) <= 1e-4 * float(h * jnp.sum(jnp.abs(p_diss)))
+    tangent = jnp.ones_like(st.qd)
+    jvp = jax.jit(lambda qd: jax.jvp(converged, (qd,), (tangent,))[1])
+    t_diss, t_diss_c, t_fmax, t_fmax_c, _ = jvp(st.qd)
+    assert float(jnp.abs(t_diss)) > 0.0
+    np.testing.assert_allclose(t_diss, t_diss_c, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(t_fmax, t_fmax_c, rtol=1e-12, atol=0)
+
+
 def test_a_batch_builds_newton_matrices_only_for_members_that_do_not_keep_theirs():
     """Under ``vmap`` the adaptive step's Newton matrix (inverse, K_q, K_v) is each member's kept one
     where it keeps it and a new one (the single call's) where not; a batch where every member keeps
