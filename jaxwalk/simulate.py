@@ -245,8 +245,9 @@ def _converged_stage_forces(config: WalkerConfig, p: WalkerParams, qs, vs, last)
     walk 0.94x (pin) / 0.92x (four-bar); the same steps and states; dissipated energy within 6e-6 J over
     10 s and the normal-force peaks within 4e-6 relative of the converged stages'. Under forward-mode
     differentiation the tangent is that of the forces at the converged stages (``last`` has none: it
-    comes out of Newton's loop), which central differences of the value match to ~1e-4 relative
-    (the value's Newton error varies with the parameters)."""
+    comes out of Newton's loop); central differences of the value differ from it by 2e-5 (pin) / 6e-5
+    (four-bar) relative in the dissipated energy after 0.4 s against d / d slope (the value's Newton
+    error varies with the parameters; 5e-7 / 2e-6 with the converged stages' forces)."""
     return last
 
 

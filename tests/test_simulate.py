@@ -198,7 +198,7 @@ def test_an_adaptive_steps_forces_are_newtons_last_and_differentiate_as_the_conv
 
     sim = importlib.import_module("jaxwalk.simulate")
     p, cfg = default_params(), WalkerConfig(knee="pin")
-    # the state of test_a_newton_failure_caps_the_next_steps (one compiled program of simulate_steps)
+    # the state of test_a_newton_failure_keeps_the_next_steps_below_half_the_failed_one (its program)
     st = sim._with_stage_guess(p, cfg, simulate_steps(p, initial_state(p, "pin"), cfg, 4, 50).final)
     h = 0.25 * p.dt_max  # where the default Newton converges there
     inv = sim._predicted_newton(p, cfg, st, h, inverse=True)[0]
@@ -211,15 +211,16 @@ def test_an_adaptive_steps_forces_are_newtons_last_and_differentiate_as_the_conv
         out = step(qd)
         qs, vs = stage_states(st.q, qd, h, out[6])
         p_diss, grf_n = jax.vmap(lambda q, v: sim._stage_forces(p, cfg, q, v))(qs, vs)
-        return out[3], st.dissipated + h * jnp.sum(RADAU_B * p_diss), out[5], jnp.max(grf_n, axis=0), p_diss
+        diss_c = st.dissipated + h * jnp.sum(RADAU_B * p_diss)
+        return out[3], diss_c, out[5], jnp.max(grf_n, axis=0), p_diss, out[4]
 
-    diss, diss_c, fmax, fmax_c, p_diss = jax.jit(converged)(st.qd)
-    assert float(step(st.qd)[4]) <= cfg.newton_tol and float(jnp.max(fmax)) > 10.0
+    diss, diss_c, fmax, fmax_c, p_diss, err = jax.jit(converged)(st.qd)
+    assert float(err) <= cfg.newton_tol and float(jnp.max(fmax)) > 10.0
     np.testing.assert_allclose(fmax, fmax_c, rtol=1e-4)
     assert abs(float(diss - diss_c)) <= 1e-4 * float(h * jnp.sum(jnp.abs(p_diss)))
     tangent = jnp.ones_like(st.qd)
     jvp = jax.jit(lambda qd: jax.jvp(converged, (qd,), (tangent,))[1])
-    t_diss, t_diss_c, t_fmax, t_fmax_c, _ = jvp(st.qd)
+    t_diss, t_diss_c, t_fmax, t_fmax_c, *_ = jvp(st.qd)
     assert float(jnp.abs(t_diss)) > 0.0
     np.testing.assert_allclose(t_diss, t_diss_c, rtol=1e-12, atol=0)
     np.testing.assert_allclose(t_fmax, t_fmax_c, rtol=1e-12, atol=0)
