@@ -393,10 +393,9 @@ def _jet_level_jvp(level, primals, tangents):
     dd, _, drows = tangents  # basis is a function of phi0 = stop_gradient(phi): its tangent is zero
     out = _jet_level(level, d, basis, rows)
     tan = jnp.zeros_like(out)
-    group = 0 if level < FIELD_LEVELS else 1
-    if type(drows[group]) is not SymbolicZero:
+    if type(drows[0 if level < FIELD_LEVELS else 1]) is not SymbolicZero:
         # the same product with the links' tangents of the level's group (the other group is not read)
-        tan = tan + _level_of(level, basis, (drows[0], rows[1]) if group == 0 else (rows[0], drows[1]))
+        tan = tan + _level_of(level, basis, drows)
     if type(dd) is not SymbolicZero and level + 1 < SERIES_LEVELS:
         tan = tan + _jet_level(level + 1, d, basis, rows) * jnp.asarray(dd)[..., None]
     return out, tan

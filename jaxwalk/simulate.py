@@ -220,7 +220,7 @@ def _advance(p: WalkerParams, config: WalkerConfig, st: State, h, lu, iters: int
         acc = lambda q, v: acceleration(q, v, p, config)[0]  # noqa: E731
         q1, v1, a, qs, vs, err = radau_step(acc, st.q, st.qd, h, st.a, lu, iters, **newton)
         its = jnp.zeros((), err.dtype)
-        p_diss, grf_n = jax.vmap(lambda q, v: _stage_forces(p, config, q, v))(qs, vs)
+        p_diss, grf_n = _stages_forces(p, config, qs, vs)
     diss = st.dissipated + h * jnp.sum(RADAU_B * p_diss)
     fmax = jnp.max(grf_n, axis=0)
     return q1, v1, jnp.stack([a[-1], a[-1]]), diss, err, fmax, a, vs, its
@@ -234,6 +234,11 @@ def _with_stage_forces(qdd, aux):
 def _stage_forces(p: WalkerParams, config: WalkerConfig, q, v):
     """(dissipated power [W], the feet's normal forces (2,) [N]) at one state."""
     return _with_stage_forces(*acceleration(q, v, p, config))[1]
+
+
+def _stages_forces(p: WalkerParams, config: WalkerConfig, qs, vs):
+    """:func:`_stage_forces` at both stages (leading axis 2)."""
+    return jax.vmap(lambda q, v: _stage_forces(p, config, q, v))(qs, vs)
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(0,))
@@ -255,8 +260,7 @@ def _converged_stage_forces(config: WalkerConfig, p: WalkerParams, qs, vs, last)
 def _converged_stage_forces_jvp(config, primals, tangents):
     p, qs, vs, last = primals
     tp, tqs, tvs, _ = tangents
-    forces = lambda p, qs, vs: jax.vmap(lambda q, v: _stage_forces(p, config, q, v))(qs, vs)  # noqa: E731
-    _, t_forces = jax.jvp(forces, (p, qs, vs), (tp, tqs, tvs))
+    _, t_forces = jax.jvp(lambda *x: _stages_forces(x[0], config, *x[1:]), (p, qs, vs), (tp, tqs, tvs))
     return last, t_forces
 
 
@@ -471,10 +475,8 @@ def _kept_or_new_newton(p: WalkerParams, config: WalkerConfig, s: State, h, keep
     @pick.def_vmap
     def _pick_vmap(axis_size, in_batched, keep, kept, p, s, h):
         axes = jax.tree.map(lambda b: 0 if b else None, in_batched[2:])
-        keep = keep if in_batched[0] else jnp.broadcast_to(keep, (axis_size,))
-        kept = jax.tree.map(
-            lambda x, b: x if b else jnp.broadcast_to(x, (axis_size, *x.shape)), kept, in_batched[1]
-        )
+        (keep,) = _linalg.broadcast_unbatched(axis_size, in_batched[:1], keep)
+        kept = _linalg.broadcast_unbatched(axis_size, in_batched[1], *kept)
 
         def some_new():
             fresh = jax.vmap(new, in_axes=axes, axis_size=axis_size)(p, s, h)
